@@ -19,6 +19,7 @@ class Disengage(IntEnum):
     SPEED_HIGH = 7       # above the configured speed window
     END_OF_LINE = 8      # beyond the end of a bounded line
     STEERING_FAULT = 9   # the steering controller reports a fault/lockout
+    REVERSING = 10       # driving backwards (steering paused)
 
 
 @dataclass(slots=True)

@@ -58,6 +58,7 @@ class NavSolution:
     vel_std: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     att_cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
     euler_std: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # roll, pitch, yaw
+    pos_att_cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))  # E[dr phi^T]
     # sensor error estimates (for reporting and evaluation)
     gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
