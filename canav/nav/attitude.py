@@ -14,7 +14,9 @@ import numpy as np
 
 def wrap_pi(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    r = (a + math.pi) % (2.0 * math.pi) - math.pi
+    # just below -pi, the modulo rounds to 2 pi and the result to +pi
+    return -math.pi if r >= math.pi else r
 
 
 def wrap_2pi(a: float) -> float:

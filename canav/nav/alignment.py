@@ -1,0 +1,537 @@
+"""Initial alignment: stationary detection, levelling, gyro bias, GNSS heading.
+
+The paper's initial alignment (Geng et al. 2007, eq. 1-6), written for the
+body frame FRD and the navigation frame NED (docs/conventions.md); the
+derivation is in docs/derivations/alignment-and-gnss-filter.md.
+
+- `StationaryDetector` decides from windowed accelerometer and gyro statistics
+  whether the vehicle is at rest.
+- `level_from_specific_force` gives roll and pitch from the averaged specific
+  force at rest (eq. 2-4); `level_from_specific_force_moving` does the same
+  while moving, once the GNSS filter supplies the acceleration a^n
+  (f^n = a^n - g^n) and a heading.
+- `heading_from_velocity` is eq. 5 with its standard deviation.
+- `Aligner` puts these together: it levels and estimates the gyro bias (eq. 6)
+  from stationary data, levels from the GNSS acceleration when the start is not
+  stationary, and takes the heading from GNSS velocity above a speed threshold.
+
+Pure numerics: no I/O, SI units, angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from canav.nav import attitude
+from canav.nav.earth import OMEGA_IE, earth_rate_ned
+from canav.nav.solution import NavState
+from canav.samples import ImuFlag, ImuSample
+
+G_STANDARD = 9.80665  # m/s^2, the default gravity of the detector's magnitude test
+
+_BAD_IMU = ImuFlag.GYRO_ERROR | ImuFlag.ACCEL_ERROR | ImuFlag.GYRO_MISSING | ImuFlag.ACCEL_MISSING \
+    | ImuFlag.SATURATED | ImuFlag.STUCK
+
+
+@dataclass
+class AlignmentConfig:
+    """Every tunable of the alignment, with defaults for a tractor-mounted MEMS IMU."""
+
+    # --- stationary detector (windowed statistics) ---
+    window: float = 1.0                 # s, length of the statistics window
+    min_window_samples: int = 5         # fewer samples in the window: undecided (not stationary)
+    accel_std_max: float = 0.10         # m/s^2, per-axis std of f^b in the window
+    accel_mag_tol: float = 0.20         # m/s^2, | |mean f^b| - g | allowed
+    gyro_std_max: float = math.radians(0.5)   # rad/s, per-axis std of w_ib^b in the window
+    gyro_mag_max: float = math.radians(2.0)   # rad/s, |mean w_ib^b| (Table 1 bias <= 0.4 deg/s/axis)
+    gravity: float = G_STANDARD         # m/s^2, for the magnitude test (set_gravity refines it)
+    max_gap: float = 0.5                # s, a larger step between IMU samples restarts the window
+    speed_hint_max: float = 0.10        # m/s, an external speed above this vetoes "stationary"
+    speed_hint_nsigma: float = 3.0      # ... and above this many of its own sigmas (GNSS speed noise)
+    speed_hint_timeout: float = 1.0     # s, a speed hint older than this is ignored
+    # --- levelling and gyro bias ---
+    min_level_time: float = 1.0         # s of accumulated stationary data before levelling
+    min_level_samples: int = 5
+    relevel_time: float = 10.0          # s; a later stationary period replaces the levelling when it
+                                        # has more samples than the current one or lasts this long
+    guard: float = 0.3                  # s, newest stationary samples held back (motion onset)
+    accel_noise_std: float = 0.01       # m/s^2, floor of the per-sample accel std (few samples)
+    gyro_noise_std: float = math.radians(0.02)  # rad/s, floor of the per-sample gyro std
+    accel_bias_std: float = 0.05        # m/s^2, unknown accelerometer bias -> level error floor
+    gyro_bias_prior_std: float = math.radians(0.4)  # rad/s, Table 1, when no stationary data
+    gyro_bias_stability_std: float = math.radians(0.01)  # rad/s, bias variation within a
+                                        # stationary period (in quadrature with the standard error)
+    # --- levelling while moving (from the GNSS filter's acceleration) ---
+    motion_window: float = 0.5          # s of IMU data averaged around the GNSS epoch
+    motion_rate_max: float = math.radians(5.0)  # rad/s, no motion levelling while rotating faster
+    # --- heading from GNSS velocity (eq. 5) ---
+    min_heading_speed: float = 1.0      # m/s, below it no heading is taken
+    max_heading_std: float = math.radians(3.0)  # rad, a heading less certain than this is refused
+
+
+def level_from_specific_force(f_mean: np.ndarray) -> tuple[float, float]:
+    """Roll and pitch [rad] of FRD w.r.t. NED from the specific force at rest.
+
+    At rest f^n = -g^n = (0, 0, -g) and f^b = C_n^b f^n = g (sin pitch,
+    -sin roll cos pitch, -cos roll cos pitch)  (eq. 2), hence
+    pitch = asin(f_x / g)  (eq. 3) and roll = atan(f_y / f_z)  (eq. 4), taken
+    here in the quadrant-safe forms pitch = atan2(f_x, hypot(f_y, f_z)) and
+    roll = atan2(-f_y, -f_z), which use |f| for g and so are insensitive to
+    an error in the gravity value and to a common scale error.
+    """
+    f = np.asarray(f_mean, dtype=float).reshape(3)
+    if not np.all(np.isfinite(f)) or float(f @ f) == 0.0:
+        raise ValueError(f"specific force must be finite and non-zero, got {f}")
+    pitch = math.atan2(f[0], math.hypot(f[1], f[2]))  # eq. 3
+    roll = math.atan2(-f[1], -f[2])                    # eq. 4
+    return roll, pitch
+
+
+def level_std(f_mean: np.ndarray, f_std: np.ndarray) -> tuple[float, float]:
+    """1-sigma of (roll, pitch) from level_from_specific_force for independent
+    per-axis errors `f_std` [m/s^2] of the mean specific force (first order)."""
+    f = np.asarray(f_mean, dtype=float).reshape(3)
+    s = np.asarray(f_std, dtype=float).reshape(3)
+    fx, fy, fz = f
+    r2 = fy * fy + fz * fz
+    n2 = r2 + fx * fx
+    r = math.sqrt(r2)
+    # roll = atan2(-fy, -fz): d/dfy = -fz/r2... magnitude |fz|/r2 and |fy|/r2
+    roll_var = (fz * s[1]) ** 2 / r2**2 + (fy * s[2]) ** 2 / r2**2
+    # pitch = atan2(fx, r): d/dfx = r/n2, d/dfy = -fx fy/(r n2), d/dfz = -fx fz/(r n2)
+    pitch_var = (r * s[0] / n2) ** 2 + (fx * fy * s[1] / (r * n2)) ** 2 + (fx * fz * s[2] / (r * n2)) ** 2
+    return math.sqrt(roll_var), math.sqrt(pitch_var)
+
+
+def level_from_specific_force_moving(f_b: np.ndarray, a_ned: np.ndarray, yaw: float,
+                                     gravity: float) -> tuple[float, float]:
+    """Roll and pitch [rad] while moving, from the mean specific force f^b, the
+    vehicle's acceleration a^n (NED, e.g. from the GNSS filter), the heading and
+    the magnitude of gravity.
+
+    f^n = a^n - g^n with g^n = (0, 0, g), and f^b = C_n^b f^n with
+    C_b^n = R_z(yaw) R_y(pitch) R_x(roll). With f^h = R_z(-yaw) f^n (the
+    heading-aligned level frame): R_y(pitch) R_x(roll) f^b = f^h.
+    The x row gives cos(pitch) f^h_x - sin(pitch) f^h_z = f^b_x
+    (R_x leaves x unchanged), solved in closed form; roll then rotates
+    (f^b_y, f^b_z) onto (w_y, w_z) with w = R_y(pitch)^T f^h.
+    With a^n = 0 this reduces to level_from_specific_force.
+    """
+    fb = np.asarray(f_b, dtype=float).reshape(3)
+    an = np.asarray(a_ned, dtype=float).reshape(3)
+    if not (np.all(np.isfinite(fb)) and np.all(np.isfinite(an)) and math.isfinite(yaw)):
+        raise ValueError("specific force, acceleration and yaw must be finite")
+    fn = an - np.array([0.0, 0.0, gravity])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    fh = np.array([cy * fn[0] + sy * fn[1], -sy * fn[0] + cy * fn[1], fn[2]])
+    # cos p * fhx - sin p * fhz = fbx  <=>  rho cos(p + alpha) = fbx,
+    # cos alpha = fhx / rho, sin alpha = fhz / rho
+    rho = math.hypot(fh[0], fh[2])
+    if rho < 1e-6 * max(1.0, gravity):
+        raise ValueError("specific force has no component in the heading's vertical plane (free fall?)")
+    alpha = math.atan2(fh[2], fh[0])
+    c = max(-1.0, min(1.0, fb[0] / rho))
+    # two roots p = -alpha +- acos(c); the vehicle stands (|pitch| < 90 deg, z down):
+    # take the one whose w_z has the sign of f^b's z-y plane rotation, i.e. the root
+    # nearest the at-rest solution
+    p_ref = math.atan2(fb[0], math.hypot(fb[1], fb[2]))
+    cands = [attitude.wrap_pi(-alpha + math.acos(c)), attitude.wrap_pi(-alpha - math.acos(c))]
+    pitch = min(cands, key=lambda p: abs(attitude.wrap_pi(p - p_ref)))
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    # w = R_y(pitch)^T f^h
+    wy = fh[1]
+    wz = sp * fh[0] + cp * fh[2]
+    # R_x(roll) (fby, fbz) = (wy, wz): roll = angle(w) - angle(f^b) in the y-z plane
+    roll = attitude.wrap_pi(math.atan2(wz, wy) - math.atan2(fb[2], fb[1]))
+    return roll, pitch
+
+
+def heading_from_velocity(v_north: float, v_east: float, sigma_v) -> tuple[float, float]:
+    """Heading (course) psi = atan(v_E / v_N)  (eq. 5, eq. 7) in [0, 2 pi), and its
+    1-sigma [rad].
+
+    `sigma_v` is either the 1-sigma of each horizontal velocity component [m/s]
+    (isotropic: sigma_psi = sigma_v / speed) or the 2x2 covariance of (v_N, v_E).
+    At zero speed the heading is undefined: (0.0, inf) is returned.
+    """
+    vn, ve = float(v_north), float(v_east)
+    if not (math.isfinite(vn) and math.isfinite(ve)):
+        raise ValueError(f"velocity must be finite, got ({vn}, {ve})")
+    s2 = vn * vn + ve * ve
+    if s2 == 0.0:
+        return 0.0, math.inf
+    yaw = attitude.wrap_2pi(math.atan2(ve, vn))  # eq. 5
+    sv = np.asarray(sigma_v, dtype=float)
+    if sv.ndim == 0:
+        std = float(sv) / math.sqrt(s2)
+    else:
+        j = np.array([-ve, vn]) / s2  # d psi / d(v_N, v_E)
+        std = math.sqrt(max(0.0, float(j @ sv.reshape(2, 2) @ j)))
+    return yaw, std
+
+
+def _sample_ok(s: ImuSample) -> bool:
+    if s.flags & _BAD_IMU:
+        return False
+    return bool(np.all(np.isfinite(s.gyro)) and np.all(np.isfinite(s.accel)))
+
+
+class StationaryDetector:
+    """Vehicle at rest from windowed IMU statistics.
+
+    Stationary when, over the last `cfg.window` seconds (at least
+    `cfg.min_window_samples` samples): every accelerometer axis has std
+    <= accel_std_max, | |mean f| - g | <= accel_mag_tol, every gyro axis has
+    std <= gyro_std_max and |mean w| <= gyro_mag_max, and no recent external
+    speed hint exceeds its threshold (speed_hint). Bad samples (NaN, error flags) and time
+    gaps restart the window.
+    """
+
+    def __init__(self, cfg: AlignmentConfig | None = None):
+        self.cfg = cfg or AlignmentConfig()
+        self._buf: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._t_last: float | None = None
+        self._hint: tuple[float, float] | None = None
+        self.stationary = False
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._t_last = None
+        self.stationary = False
+
+    def set_gravity(self, g: float) -> None:
+        self.cfg.gravity = float(g)
+
+    def speed_hint(self, t: float, speed: float, speed_std: float = 0.0) -> None:
+        """An external speed (GNSS, wheel) at time t and its 1-sigma; a speed
+        above max(speed_hint_max, speed_hint_nsigma * speed_std) vetoes rest."""
+        sp, sd = abs(float(speed)), float(speed_std)
+        if not (math.isfinite(sp) and math.isfinite(sd)):
+            return
+        self._hint = (float(t), sp, max(self.cfg.speed_hint_max, self.cfg.speed_hint_nsigma * sd))
+
+    @property
+    def window_samples(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        return list(self._buf)
+
+    def update(self, s: ImuSample) -> bool:
+        cfg = self.cfg
+        if not _sample_ok(s):
+            self.reset()
+            return False
+        if self._t_last is not None and (s.t <= self._t_last or s.t - self._t_last > cfg.max_gap):
+            self.reset()
+        self._t_last = s.t
+        self._buf.append((s.t, np.asarray(s.gyro, dtype=float), np.asarray(s.accel, dtype=float)))
+        while self._buf and s.t - self._buf[0][0] > cfg.window:
+            self._buf.popleft()
+        self.stationary = self._test(s.t)
+        return self.stationary
+
+    def _test(self, t: float) -> bool:
+        cfg = self.cfg
+        n = len(self._buf)
+        if n < max(2, cfg.min_window_samples):
+            return False
+        # the window must span (almost) its full length to decide
+        if t - self._buf[0][0] < 0.8 * cfg.window:
+            return False
+        if self._hint is not None and t - self._hint[0] <= cfg.speed_hint_timeout \
+                and self._hint[1] > self._hint[2]:
+            return False
+        g = np.array([b[1] for b in self._buf])
+        a = np.array([b[2] for b in self._buf])
+        if np.any(a.std(axis=0) > cfg.accel_std_max):
+            return False
+        if abs(float(np.linalg.norm(a.mean(axis=0))) - cfg.gravity) > cfg.accel_mag_tol:
+            return False
+        if np.any(g.std(axis=0) > cfg.gyro_std_max):
+            return False
+        if float(np.linalg.norm(g.mean(axis=0))) > cfg.gyro_mag_max:
+            return False
+        return True
+
+
+class _Moments:
+    """Running sums of vectors for mean and sample std."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.s = np.zeros(3)
+        self.ss = np.zeros(3)
+        self.t0 = math.nan
+        self.t1 = math.nan
+
+    def add(self, t: float, x: np.ndarray) -> None:
+        if self.n == 0:
+            self.t0 = t
+        self.t1 = t
+        self.n += 1
+        self.s += x
+        self.ss += x * x
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.s / self.n
+
+    @property
+    def std(self) -> np.ndarray:
+        if self.n < 2:
+            return np.zeros(3)
+        var = (self.ss - self.s * self.s / self.n) / (self.n - 1)
+        return np.sqrt(np.maximum(var, 0.0))
+
+    @property
+    def duration(self) -> float:
+        return 0.0 if self.n == 0 else self.t1 - self.t0
+
+
+class Aligner:
+    """Levelling and gyro bias (eq. 2-6) from stationary data, levelling from the
+    GNSS acceleration when the start is not stationary, heading from GNSS
+    velocity (eq. 5).
+
+    Feed every IMU sample to `add_imu`. Stationary samples are accumulated
+    (the newest `cfg.guard` seconds are held back, so that the onset of motion
+    does not leak in); once `min_level_time` of them are collected the aligner
+    is levelled, and it keeps refining while the vehicle stays at rest. A new
+    stationary period replaces the levelling (the tilt may have changed) once
+    it is long enough; the gyro bias averages all stationary periods.
+
+    Moving start: call `level_in_motion` with the GNSS filter's acceleration
+    and heading; the aligner levels from the specific force averaged over the
+    last `cfg.motion_window` seconds, corrected for f^n = a^n - g^n.
+    Heading: `set_heading_from_velocity` (eq. 5) accepts it above
+    `min_heading_speed`; the Navigator may instead pass a lever-arm corrected
+    heading to `set_heading`.
+    """
+
+    def __init__(self, cfg: AlignmentConfig | None = None):
+        self.cfg = cfg or AlignmentConfig()
+        self.detector = StationaryDetector(self.cfg)
+        self._recent: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._pending: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._acc = _Moments()        # specific force of the current stationary period
+        self._gyr = _Moments()        # gyro of the current stationary period
+        self._gyr_all = _Moments()    # gyro of every stationary period (bias is constant)
+        self._was_stationary = False
+        self._period = 0               # counts stationary periods
+        self._level_period = -1        # the period behind the current levelling
+        self.n_samples = 0
+        self.t: float = math.nan
+        # outputs
+        self.levelled = False
+        self.level_source: str | None = None   # "stationary" or "motion"
+        self.roll = math.nan
+        self.pitch = math.nan
+        self.roll_std = math.inf
+        self.pitch_std = math.inf
+        self.gyro_bias = np.zeros(3)
+        self.gyro_bias_std = np.full(3, self.cfg.gyro_bias_prior_std)
+        self.gyro_bias_samples = 0
+        self.yaw = math.nan
+        self.yaw_std = math.inf
+        self.stationary_samples = 0     # samples behind the current levelling
+        self._earth_rate_removed = False
+
+    # ------------------------------------------------------------------ state
+    @property
+    def heading_known(self) -> bool:
+        return math.isfinite(self.yaw)
+
+    @property
+    def aligned(self) -> bool:
+        return self.levelled and self.heading_known
+
+    @property
+    def stationary(self) -> bool:
+        return self.detector.stationary
+
+    @property
+    def state(self) -> NavState:
+        if self.n_samples == 0:
+            return NavState.WAITING
+        if not self.levelled:
+            return NavState.LEVELLING
+        if not self.heading_known:
+            return NavState.HEADING_PENDING
+        return NavState.NAVIGATING
+
+    def set_gravity(self, g: float) -> None:
+        """Local normal gravity (earth.gravity at the first fix) for the detector."""
+        self.detector.set_gravity(g)
+
+    def speed_hint(self, t: float, speed: float, speed_std: float = 0.0) -> None:
+        """External speed (GNSS filter, wheel) and its 1-sigma: a vehicle
+        creeping at constant velocity is otherwise indistinguishable from rest
+        for the IMU. Pass the GNSS filter's speed sigma, else its noise at rest
+        (a few cm/s) vetoes rest."""
+        self.detector.speed_hint(t, speed, speed_std)
+
+    # ------------------------------------------------------------------- IMU
+    def add_imu(self, s: ImuSample) -> None:
+        cfg = self.cfg
+        ok = _sample_ok(s)
+        if ok:
+            self.n_samples += 1
+            self.t = s.t
+            g = np.asarray(s.gyro, dtype=float)
+            a = np.asarray(s.accel, dtype=float)
+            self._recent.append((s.t, g, a))
+            while self._recent and s.t - self._recent[0][0] > max(cfg.motion_window, cfg.window) + 2.0:
+                self._recent.popleft()
+        stat = self.detector.update(s)
+        if not stat:
+            # motion (or bad data): drop the held-back samples, close the period
+            self._pending.clear()
+            self._was_stationary = False
+            return
+        if not self._was_stationary:
+            # a new stationary period: the whole detector window was at rest
+            self._acc = _Moments()
+            self._gyr = _Moments()
+            self._period += 1
+            self._pending.clear()
+            self._pending.extend(self.detector.window_samples)
+            self._was_stationary = True
+        else:
+            self._pending.append((s.t, np.asarray(s.gyro, dtype=float), np.asarray(s.accel, dtype=float)))
+        while self._pending and s.t - self._pending[0][0] > cfg.guard:
+            t, g, a = self._pending.popleft()
+            self._acc.add(t, a)
+            self._gyr.add(t, g)
+            self._gyr_all.add(t, g)
+        self._refresh_stationary()
+
+    def _refresh_stationary(self) -> None:
+        cfg = self.cfg
+        if self._gyr_all.n >= 2:
+            n = self._gyr_all.n
+            sd = np.maximum(self._gyr_all.std, cfg.gyro_noise_std)
+            self.gyro_bias = self._gyr_all.mean.copy()               # eq. 6
+            self._earth_rate_removed = False
+            # standard error of the mean, the bias variation, and the Earth rate
+            # (<= 7.3e-5 rad/s; in the mean until remove_earth_rate knows its
+            # direction in the body)
+            self.gyro_bias_std = np.sqrt(sd**2 / n + cfg.gyro_bias_stability_std**2 + OMEGA_IE**2 / 3.0)
+            self.gyro_bias_samples = n
+        new_period = self._period != self._level_period
+        if new_period and self.levelled and self.level_source == "stationary" \
+                and self._acc.n < self.stationary_samples and self._acc.duration < cfg.relevel_time:
+            return   # a shorter later stop (or a false one during a slow pull-away): keep the levelling
+        if self._acc.n >= cfg.min_level_samples and self._acc.duration >= cfg.min_level_time - 1e-9:
+            f = self._acc.mean
+            roll, pitch = level_from_specific_force(f)               # eq. 3-4
+            se = np.maximum(self._acc.std, cfg.accel_noise_std) / math.sqrt(self._acc.n)
+            s_tot = np.sqrt(se**2 + cfg.accel_bias_std**2)
+            self.roll_std, self.pitch_std = level_std(f, s_tot)
+            self.roll, self.pitch = roll, pitch
+            self.levelled = True
+            self.level_source = "stationary"
+            self.stationary_samples = self._acc.n
+            self._level_period = self._period
+
+    def remove_earth_rate(self, lat: float) -> bool:
+        """Take the Earth rate out of the stationary gyro mean (eq. 6 measures
+        w_ib^b = bias + C_n^b w_ie^n at rest), once roll, pitch and heading are
+        known: bias -= C_n^b w_ie^n(lat). Its term leaves the sigma. Returns
+        False (nothing changed) without stationary data, levelling or heading,
+        or when already done for the current estimate."""
+        if self._earth_rate_removed or self.gyro_bias_samples < 2 or not self.aligned \
+                or self.level_source != "stationary" or not math.isfinite(lat):
+            return False
+        cbn = attitude.euler_to_dcm(self.roll, self.pitch, self.yaw)
+        self.gyro_bias = self.gyro_bias - cbn.T @ earth_rate_ned(lat)
+        var = self.gyro_bias_std**2 - OMEGA_IE**2 / 3.0
+        # the heading error rotates the horizontal Earth rate: OMEGA cos L sigma_yaw
+        var = var + (OMEGA_IE * math.cos(lat) * min(self.yaw_std, math.pi)) ** 2
+        self.gyro_bias_std = np.sqrt(np.maximum(var, 0.0))
+        self._earth_rate_removed = True
+        return True
+
+    # -------------------------------------------------------- moving start
+    def level_in_motion(self, t: float, accel_ned: np.ndarray, yaw: float,
+                        accel_cov: np.ndarray | None = None,
+                        lever_arm_body: np.ndarray | None = None) -> bool:
+        """Level while moving: f^n = a^n - g^n.
+
+        accel_ned  acceleration [m/s^2] of the vehicle at time t (NED), e.g. the
+                   12-state filter's acceleration of the antenna
+        yaw        heading [rad] at time t
+        accel_cov  3x3 covariance of accel_ned (default: 0.05 m/s^2 per axis)
+        lever_arm_body  IMU -> point whose acceleration accel_ned is [m], FRD;
+                   the centripetal term C_b^n (w x (w x l)) is removed with the
+                   mean gyro rate and the attitude solved in a first pass
+        Uses the IMU samples of the cfg.motion_window seconds up to t (IMU
+        samples are kept for 2 s, so t may lag by a GNSS latency). Refused (False) when a stationary levelling exists, when
+        the body rotates faster than cfg.motion_rate_max or too few samples are
+        available. Gyro bias stays at zero with the Table 1 prior sigma.
+        """
+        cfg = self.cfg
+        if self.levelled and self.level_source == "stationary":
+            return False
+        if not (math.isfinite(yaw) and np.all(np.isfinite(accel_ned))):
+            return False
+        t = float(t)
+        win = [r for r in self._recent if t - cfg.motion_window - 1e-9 <= r[0] <= t + 1e-9]
+        if len(win) < max(2, cfg.min_level_samples // 2):
+            return False
+        g_arr = np.array([r[1] for r in win])
+        a_arr = np.array([r[2] for r in win])
+        w = g_arr.mean(axis=0) - self.gyro_bias
+        if float(np.linalg.norm(w)) > cfg.motion_rate_max:
+            return False
+        fb = a_arr.mean(axis=0)
+        an = np.asarray(accel_ned, dtype=float).reshape(3)
+        grav = self.detector.cfg.gravity
+        try:
+            roll, pitch = level_from_specific_force_moving(fb, an, yaw, grav)
+            if lever_arm_body is not None:
+                l = np.asarray(lever_arm_body, dtype=float).reshape(3)
+                a_rel_b = np.cross(w, np.cross(w, l))   # acceleration of the point relative to the IMU
+                for _ in range(2):
+                    cbn = attitude.euler_to_dcm(roll, pitch, yaw)
+                    roll, pitch = level_from_specific_force_moving(fb, an - cbn @ a_rel_b, yaw, grav)
+        except ValueError:
+            return False
+        acov = np.eye(3) * 0.05**2 if accel_cov is None else np.asarray(accel_cov, dtype=float).reshape(3, 3)
+        # errors: mean f^b noise, accelerometer bias, and a^n error rotated into body axes
+        cbn = attitude.euler_to_dcm(roll, pitch, yaw)
+        a_cov_b = cbn.T @ acov @ cbn
+        se = np.maximum(a_arr.std(axis=0, ddof=1), cfg.accel_noise_std) / math.sqrt(len(win))
+        s_tot = np.sqrt(se**2 + cfg.accel_bias_std**2 + np.diag(a_cov_b))
+        f_equiv = np.array([grav * math.sin(pitch), -grav * math.sin(roll) * math.cos(pitch),
+                            -grav * math.cos(roll) * math.cos(pitch)])
+        self.roll_std, self.pitch_std = level_std(f_equiv, s_tot)
+        self.roll, self.pitch = roll, pitch
+        self.levelled = True
+        self.level_source = "motion"
+        self.stationary_samples = 0
+        return True
+
+    # -------------------------------------------------------------- heading
+    def set_heading_from_velocity(self, v_north: float, v_east: float, sigma_v) -> bool:
+        """Heading from GNSS velocity (eq. 5), accepted only above
+        cfg.min_heading_speed and when its sigma <= cfg.max_heading_std."""
+        speed = math.hypot(float(v_north), float(v_east))
+        if not math.isfinite(speed) or speed < self.cfg.min_heading_speed:
+            return False
+        yaw, std = heading_from_velocity(v_north, v_east, sigma_v)
+        return self.set_heading(yaw, std)
+
+    def set_heading(self, yaw: float, yaw_std: float) -> bool:
+        """Accept a heading [rad] and its sigma (e.g. from
+        GnssDynamicFilter.course_to_heading); refused when too uncertain."""
+        if not (math.isfinite(yaw) and math.isfinite(yaw_std)) or yaw_std > self.cfg.max_heading_std:
+            return False
+        self.yaw = attitude.wrap_2pi(yaw)
+        self.yaw_std = float(yaw_std)
+        return True
+
+    def reset_heading(self) -> None:
+        self.yaw = math.nan
+        self.yaw_std = math.inf
