@@ -1,0 +1,170 @@
+"""Configuration of the navigator and its error-state filter: every tunable with
+a default for a tractor with a Table 1 grade MEMS IMU and an RTK receiver.
+
+SI units (docs/conventions.md): m, s, rad, rad/s, m/s, m/s^2. Noise densities
+are one-sided continuous spectral densities given as their square roots
+(e.g. rad/s/sqrt(Hz) = rad/sqrt(s)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from canav.samples import FixMethod
+
+_DEG = math.pi / 180.0
+
+
+@dataclass
+class ImuNoiseConfig:
+    """Stochastic model of the inertial sensors (the G W term of X' = F X + G W)."""
+
+    gyro_noise: float = 0.05 * _DEG          # angle random walk [rad/s/sqrt(Hz)]
+    accel_noise: float = 0.01                 # velocity random walk [m/s^2/sqrt(Hz)]
+    gyro_bias_rw: float = 0.0002 * _DEG       # random walk of the constant drift eps_b [rad/s/sqrt(s)]
+    gyro_markov_std: float = 0.03 * _DEG      # steady-state sigma of the Gauss-Markov error eps_r [rad/s]
+    gyro_markov_tau: float = 300.0            # correlation time of eps_r [s]
+    accel_bias_rw: float = 0.0002             # random walk of the accelerometer bias nabla [m/s^2/sqrt(s)]
+    gyro_scale_rw: float = 1e-5               # random walk of the gyro scale-factor errors [1/sqrt(s)]
+    odo_scale_rw: float = 1e-5                # random walk of the wheel-speed scale factor [1/sqrt(s)]
+
+
+@dataclass
+class InitialUncertainty:
+    """1-sigma of the error states when the filter starts."""
+
+    yaw: float = 2.0 * _DEG                  # used when the heading source gives no sigma
+    roll_pitch: float = 0.5 * _DEG           # floor for the aligner's levelling sigmas
+    velocity: float = 0.2                    # [m/s]
+    position: float = 0.1                    # [m], floor for the first fix's sigma
+    gyro_bias: float = 0.4 * _DEG            # without a stationary bias estimate (Table 1)
+    gyro_bias_floor: float = 0.02 * _DEG     # floor for the aligner's bias sigma
+    accel_bias: float = 0.05                 # [m/s^2]
+    gyro_scale: float = 0.03                 # Table 1: +-6 % sensitivity error
+    gyro_misalignment: float = 0.002         # [rad] cross-coupling of the yaw rate into x, y
+    odo_scale: float = 0.03                  # wheel radius / slip calibration
+
+
+@dataclass
+class GnssNoiseConfig:
+    """Horizontal 1-sigma of a fix by method [m]; vertical = horizontal * vertical_ratio.
+    Scaled by max(1, HDOP / hdop_nominal) when HDOP is known."""
+
+    sigma_by_method: dict = field(default_factory=lambda: {
+        FixMethod.RTK_FIXED: 0.01,
+        FixMethod.RTK_FLOAT: 0.15,
+        FixMethod.DGNSS: 0.5,
+        FixMethod.PRECISE: 0.5,
+        FixMethod.GNSS: 2.0,
+        FixMethod.SIMULATOR: 0.01,
+        FixMethod.MANUAL: 2.0,
+    })
+    sigma_unknown: float = 2.0               # method not known (129025 alone)
+    vertical_ratio: float = 2.0
+    hdop_nominal: float = 1.0
+    hdop_max_scale: float = 20.0
+
+
+@dataclass
+class NavConfig:
+    """Every tunable of the navigator (docs/derivations/ins-filter.md explains them).
+
+    Lever arms are body-frame FRD vectors from the IMU (the INS reference point).
+    `NavConfig.from_control_point_levers` builds them from the lever arms
+    *from the control point* that the rest of canav's configuration uses.
+    """
+
+    lever_arm_antenna: tuple = (0.0, 0.0, 0.0)     # IMU -> GNSS antenna [m], FRD
+    lever_arm_control: tuple = (0.0, 0.0, 0.0)     # IMU -> rear-axle centre on the ground [m], FRD
+    nhc: bool = True               # non-holonomic constraint (off = the paper's design as published)
+    gyro_scale_states: bool = True  # 3 gyro scale-factor + 2 misalignment states (23 INS + 1 wheel-speed scale)
+    use_gnss_attitude: bool = True  # pitch and heading from the 12-state filter (the paper's eq. 34 Z)
+    use_zupt: bool = True          # zero-velocity / zero-angular-rate updates at rest
+    use_speed: bool = True         # wheel / radar speed as a body-x velocity measurement
+    coning_sculling: bool = True   # two-sample corrections from the previous sample (docs)
+    gnss_bias: bool = False        # 3 states for the time-correlated RTK error (measured: no gain, docs)
+    gnss_bias_std: float = 0.008   # m, its steady-state sigma per axis (vertical x vertical_ratio)
+    gnss_bias_tau: float = 30.0    # s, its correlation time
+
+    imu: ImuNoiseConfig = field(default_factory=ImuNoiseConfig)
+    init: InitialUncertainty = field(default_factory=InitialUncertainty)
+    gnss: GnssNoiseConfig = field(default_factory=GnssNoiseConfig)
+
+    # --- timing ---
+    cov_interval: float = 0.1       # s, covariance propagated with the accumulated transition
+    max_imu_dt: float = 0.5         # s, a larger step between IMU samples is a gap (TIME_JUMP)
+    time_jump_limit: float = 2.0    # s, backwards by more than this re-bases the clock
+    history_length: float = 1.5     # s of past INS states kept for latency compensation
+    future_tolerance: float = 0.05  # s, a fix this far ahead of the IMU is applied now
+    gnss_gap: float = 0.5           # s without a used fix -> COASTING
+    coast_limit: float = 40.0       # s of coasting -> INVALID (COAST_LIMIT)
+    imu_fault_limit: float = 1.0    # s of unusable IMU data -> INVALID
+
+    # --- measurement noise ---
+    nhc_sigma_lat: float = 0.03     # m/s, lateral velocity of the rear axle
+    nhc_sigma_vert: float = 0.03    # m/s, vertical velocity of the rear axle
+    nhc_interval: float = 0.2       # s between NHC pseudo-measurements with GNSS (coasting: every cov step)
+    nhc_max_rate: float = 60 * _DEG  # rad/s, no NHC while rotating faster (skidding)
+    heading_sigma_floor: float = 0.3 * _DEG   # rad, floor of the 12-state heading sigma
+    pitch_sigma_floor: float = 0.5 * _DEG     # rad, floor of the 12-state pitch sigma
+    heading_min_speed: float = 1.0            # m/s, no GNSS heading/pitch below this
+    heading_turn_rate: float = 5.0 * _DEG     # rad/s, de-weighting: sigma *= 1 + (rate/this)^2
+    # without the NHC the GNSS course is the only heading information in a turn:
+    # it is used down to a lower speed and not de-weighted (its lever-arm
+    # correction and its sigma from the 12-state filter remain)
+    heading_min_speed_no_nhc: float = 0.5
+    heading_turn_rate_no_nhc: float = math.inf
+    heading_max_sigma: float = 5.0 * _DEG     # rad, a GNSS heading less certain is not used
+    attitude_interval: float = 0.2            # s between pitch/heading measurements
+    init_heading_speed: float = 1.0           # m/s, heading from GNSS velocity above this
+    init_heading_max_std: float = 3.0 * _DEG  # rad
+    speed_sigma: float = 0.03                 # m/s, wheel / radar speed noise
+    speed_sigma_rel: float = 0.01             # relative part of the speed noise
+    speed_interval: float = 0.1               # s between speed updates
+    speed_timeout: float = 0.5                # s, an older speed sample is not used for direction
+    zupt_sigma: float = 0.01                  # m/s, zero-velocity pseudo-measurement
+    zaru_sigma: float = 0.03 * _DEG           # rad/s, zero-angular-rate pseudo-measurement (0.1 s mean)
+    zupt_max_speed: float = 0.3               # m/s, the stationary detector runs only below this
+    reverse_speed: float = 0.2                # m/s, body-x speed below -this is reverse
+
+    # --- innovation gating (chi-square) ---
+    gate_position: float = 21.1     # chi2(3) at 99.99 %: a fix beyond is rejected
+    gate_attitude: float = 15.1     # chi2(1) at 99.99 %
+    gate_nhc: float = 30.0          # chi2(2), beyond: sliding, NHC skipped
+    gate_speed: float = 20.0        # chi2(1), beyond: wheel slip, skipped
+    shift_accept_time: float = 1.0  # s of consecutive rejections (>= shift_accept_count) -> accept a shift
+    shift_accept_count: int = 3
+    shift_attitude_holdoff: float = 3.0  # s without 12-state attitude after an accepted shift
+
+    # --- solution ---
+    rate_window: float = 0.3          # s, line fit of the body rates evaluated at the sample time
+    record_innovations: bool = False  # keep every innovation in Navigator.innovations (tests, eval)
+
+    def __post_init__(self) -> None:
+        self.lever_arm_antenna = tuple(float(x) for x in self.lever_arm_antenna)
+        self.lever_arm_control = tuple(float(x) for x in self.lever_arm_control)
+        if len(self.lever_arm_antenna) != 3 or len(self.lever_arm_control) != 3:
+            raise ValueError("lever arms must have three components (FRD, metres)")
+        if not all(math.isfinite(x) for x in self.lever_arm_antenna + self.lever_arm_control):
+            raise ValueError("lever arms must be finite")
+        if self.cov_interval <= 0 or self.max_imu_dt <= 0 or self.coast_limit <= 0:
+            raise ValueError("cov_interval, max_imu_dt and coast_limit must be positive")
+
+    @classmethod
+    def from_control_point_levers(cls, imu_lever, antenna_lever, **kw) -> "NavConfig":
+        """From lever arms measured from the control point (rear-axle centre on the
+        ground) to the IMU and to the antenna, body FRD [m]."""
+        imu = np.asarray(imu_lever, dtype=float).reshape(3)
+        ant = np.asarray(antenna_lever, dtype=float).reshape(3)
+        return cls(lever_arm_antenna=tuple(ant - imu), lever_arm_control=tuple(-imu), **kw)
+
+    def gnss_sigma(self, method, hdop) -> tuple[float, float]:
+        """(horizontal, vertical) 1-sigma [m] of a fix."""
+        g = self.gnss
+        s = g.sigma_by_method.get(method, g.sigma_unknown) if method is not None else g.sigma_unknown
+        if hdop is not None and math.isfinite(hdop) and hdop > 0:
+            s *= min(g.hdop_max_scale, max(1.0, hdop / g.hdop_nominal))
+        return s, s * g.vertical_ratio

@@ -1,0 +1,112 @@
+"""A short buffer of past INS states for GNSS latency compensation.
+
+A fix measured at t_meas but delivered later is compared with the INS state
+*at t_meas* (interpolated from this buffer): the innovation is formed in the
+past, the correction is applied to the current state. The error state is
+assumed constant over the latency (it changes on the time scale of the sensor
+errors, tens of seconds; the latency is tens of milliseconds), which is the
+usual "delayed measurement, current-state correction" scheme.
+
+Closed-loop corrections made after a state was stored apply to it too (the
+error is the same): the buffer keeps running totals of the corrections and
+each entry remembers the totals at the time it was stored, so that a lookup
+adds the corrections made since, without rewriting the buffer.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_left
+from collections import deque
+
+
+def _qmul(p, q):
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)
+
+
+def _qnorm(q):
+    n = math.sqrt(sum(x * x for x in q))
+    if q[0] < 0:
+        n = -n
+    return tuple(x / n for x in q)
+
+
+class StateHistory:
+    """Time-ordered INS states (lat, lon, h, vn, ve, vd, q0, q1, q2, q3) of the last `length` seconds."""
+
+    def __init__(self, length: float = 1.5):
+        self.length = float(length)
+        self._t: deque[float] = deque()
+        self._s: deque[tuple] = deque()
+        self._c: deque[tuple] = deque()
+        self._tot_lin = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # lat, lon, h, vn, ve, vd corrections
+        self._tot_q = (1.0, 0.0, 0.0, 0.0)                # product of attitude corrections
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def clear(self) -> None:
+        self._t.clear()
+        self._s.clear()
+        self._c.clear()
+
+    @property
+    def span(self) -> tuple[float, float]:
+        if not self._t:
+            return math.nan, math.nan
+        return self._t[0], self._t[-1]
+
+    def append(self, t: float, snap: tuple) -> None:
+        """snap = (lat, lon, h, vn, ve, vd, q0, q1, q2, q3) after the step ending at t."""
+        if self._t and t <= self._t[-1]:
+            self.clear()  # the clock went back: the old history is meaningless
+        self._t.append(t)
+        self._s.append(snap)
+        self._c.append((self._tot_lin, self._tot_q))
+        lim = t - self.length
+        while len(self._t) > 2 and self._t[0] < lim:
+            self._t.popleft()
+            self._s.popleft()
+            self._c.popleft()
+
+    def correct(self, dlin: tuple, dq: tuple) -> None:
+        """Record a closed-loop correction: state += dlin (lat, lon, h, vn, ve, vd)
+        and q <- dq * q."""
+        self._tot_lin = tuple(a + b for a, b in zip(self._tot_lin, dlin))
+        self._tot_q = _qnorm(_qmul(dq, self._tot_q))
+
+    def _corrected(self, i: int) -> tuple:
+        s = self._s[i]
+        lin0, q0 = self._c[i]
+        lin = [s[k] + self._tot_lin[k] - lin0[k] for k in range(6)]
+        if q0 == self._tot_q:
+            q = s[6:10]
+        else:
+            inv = (q0[0], -q0[1], -q0[2], -q0[3])
+            q = _qnorm(_qmul(_qmul(self._tot_q, inv), s[6:10]))
+        return tuple(lin) + tuple(q)
+
+    def at(self, t: float) -> tuple | None:
+        """State at time t by linear interpolation (quaternion: normalised lerp),
+        with the corrections made since; None when t lies outside the buffer."""
+        ts = self._t
+        if not ts or t < ts[0] - 1e-9 or t > ts[-1] + 1e-9:
+            return None
+        i = bisect_left(ts, t - 1e-9)
+        if i >= len(ts):
+            i = len(ts) - 1
+        if abs(ts[i] - t) <= 1e-9 or i == 0:
+            return self._corrected(i)
+        t0, t1 = ts[i - 1], ts[i]
+        a = (t - t0) / (t1 - t0)
+        s0, s1 = self._corrected(i - 1), self._corrected(i)
+        out = [s0[k] + a * (s1[k] - s0[k]) for k in range(6)]
+        q0, q1 = s0[6:10], s1[6:10]
+        sign = 1.0 if sum(x * y for x, y in zip(q0, q1)) >= 0 else -1.0
+        q = _qnorm(tuple(q0[k] + a * (sign * q1[k] - q0[k]) for k in range(4)))
+        return tuple(out) + q

@@ -1,0 +1,419 @@
+"""The 18-state error-state Kalman filter of the paper (eq. 34), written for NED.
+
+Error state (every error is computed minus true, docs/conventions.md):
+
+    index   name     meaning
+    0:3     phi      attitude error, C_b^n(computed) = (I - [phi x]) C_b^n(true), NED [rad]
+    3:6     dv       velocity error, NED [m/s]
+    6:9     dr       position error, NED [m]  (dN = (R_m+h) dL, dE = (R_n+h) cos L dlambda, dD = -dh)
+    9:12    eps_b    gyro constant drift (random constant / slow random walk) [rad/s]
+    12:15   eps_r    gyro first-order Gauss-Markov error [rad/s]
+    15:18   nabla    accelerometer bias [m/s^2]
+    18:21   s_g      gyro scale-factor errors (optional, NavConfig.gyro_scale_states) [-]
+    21:23   m_g      gyro misalignment: yaw rate seen by the x and y gyros (optional, with s_g) [-]
+    next 3  b_r      time-correlated GNSS position error (optional, NavConfig.gnss_bias), NED [m]
+    last    k        wheel/radar speed scale-factor error [-]
+
+The sensor error states are the residual errors of the *corrected* sensor
+output: w_corrected = w_true + eps_b + eps_r + diag(w) s_g + (m_x, m_y, 0) w_z, f_corrected =
+f_true + nabla. The continuous model X' = F X + G W is discretised with
+Phi = I + F dt + (F dt)^2/2 + (F dt)^3/6 (with the Gauss-Markov block's exact
+exp(-dt/tau)) and Q_k = int_0^dt e^(F s) G Q G^T e^(F^T s) ds expanded to third
+order in dt (exact for the position-velocity-attitude chain's leading terms;
+checked against Van Loan's method in the tests). Updates use the Joseph form.
+The derivation of F, G and every H is in docs/derivations/ins-filter.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from canav.nav import earth
+from canav.nav.attitude import skew
+from canav.nav.config import ImuNoiseConfig
+
+PHI = slice(0, 3)
+DV = slice(3, 6)
+DR = slice(6, 9)
+BG = slice(9, 12)
+GM = slice(12, 15)
+BA = slice(15, 18)
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Indices of the error state; `n` is its length (19, or 24 with the gyro
+    scale-factor and misalignment states)."""
+
+    gyro_scale: bool
+    gnss_bias: bool = False
+    gnss_bias_tau: float = 30.0
+
+    @property
+    def n(self) -> int:
+        return 18 + (5 if self.gyro_scale else 0) + (3 if self.gnss_bias else 0) + 1
+
+    @property
+    def gb(self) -> slice | None:
+        i = 18 + (5 if self.gyro_scale else 0)
+        return slice(i, i + 3) if self.gnss_bias else None
+
+    @property
+    def sg(self) -> slice | None:
+        return slice(18, 21) if self.gyro_scale else None
+
+    @property
+    def mg(self) -> slice | None:
+        return slice(21, 23) if self.gyro_scale else None
+
+    @property
+    def odo(self) -> int:
+        return self.n - 1
+
+
+_F_CACHE: dict = {}
+
+
+def _f_template(layout: StateLayout, tau_markov: float):
+    """Constant part of F and the (row, col) indices of the variable entries."""
+    key = (layout, tau_markov)
+    hit = _F_CACHE.get(key)
+    if hit is not None:
+        return hit
+    n = layout.n
+    F0 = np.zeros((n, n))
+    F0[DR, DV] = np.eye(3)
+    F0[GM, GM] = -np.eye(3) / tau_markov
+    if layout.gnss_bias:
+        F0[layout.gb, layout.gb] = -np.eye(3) / layout.gnss_bias_tau
+    idx = []
+    idx += [(i, j) for i in range(3) for j in range(3)]            # phi-phi
+    idx += [(i, j) for i in range(3) for j in (3, 4, 6, 8)]        # phi-dv, phi-dr
+    idx += [(i, 9 + j) for i in range(3) for j in range(3)]        # phi-eps_b
+    idx += [(i, 12 + j) for i in range(3) for j in range(3)]       # phi-eps_r
+    if layout.gyro_scale:
+        idx += [(i, 18 + j) for i in range(3) for j in range(3)]   # phi-s_g
+        idx += [(i, 21 + j) for i in range(3) for j in range(2)]   # phi-m_g
+    idx += [(3 + i, j) for i in range(3) for j in range(3)]        # dv-phi
+    idx += [(3 + i, 3 + j) for i in range(3) for j in range(3)]    # dv-dv
+    idx += [(3 + i, j) for i in range(3) for j in (6, 8)]          # dv-dr
+    idx += [(3 + i, 15 + j) for i in range(3) for j in range(3)]   # dv-nabla
+    idx += [(6, 6), (6, 8), (7, 6), (7, 7), (7, 8)]                # dr-dr
+    rows = np.array([a for a, _ in idx])
+    cols = np.array([b for _, b in idx])
+    _F_CACHE[key] = (F0, rows, cols)
+    return _F_CACHE[key]
+
+
+def error_dynamics(layout: StateLayout, c_bn: np.ndarray, f_n: np.ndarray, w_b: np.ndarray,
+                   v_ned: np.ndarray, lat: float, h: float, tau_markov: float) -> np.ndarray:
+    """Continuous-time F of the error state for the NED mechanisation.
+
+    c_bn   C_b^n; f_n specific force in NED; w_b corrected w_ib^b (for the scale factor)
+    v_ned  velocity; lat, h position. See docs/derivations/ins-filter.md, "Dynamics":
+
+      phi'   = -w_in x phi + dw_in(dv, dr) - C (eps_b + eps_r + diag(w) s_g + (m_x, m_y, 0) w_z)
+      dv'    = f^n x phi + C nabla - (2 w_ie + w_en) x dv + v x (2 dw_ie + dw_en) + dg
+      dr'    = dv + (transport terms of order v/R)
+      eps_r' = -eps_r / tau;  eps_b' = nabla' = s_g' = k' = 0 (+ noise)
+
+    Written with scalars (it runs at the covariance rate) and scattered into a
+    template; tests compare it with a numerical linearisation.
+    """
+    F0, rows, cols = _f_template(layout, tau_markov)
+    rm, rn = earth.radii(lat)
+    rmh, rnh = rm + h, rn + h
+    vn, ve, vd = float(v_ned[0]), float(v_ned[1]), float(v_ned[2])
+    sl, cl = math.sin(lat), math.cos(lat)
+    tl = sl / cl
+    om = earth.OMEGA_IE
+    iex, iez = om * cl, -om * sl                              # w_ie (y = 0)
+    enx, eny, enz = ve / rnh, -vn / rmh, -ve * tl / rnh       # w_en
+    wx, wy, wz = iex + enx, eny, iez + enz                    # w_in
+    # partials (dL = dN / rmh, dh = -dD)
+    ie_N = (-om * sl / rmh, 0.0, -om * cl / rmh)              # d w_ie / d dN
+    en_vN = (0.0, -1.0 / rmh, 0.0)                            # d w_en / d dvN
+    en_vE = (1.0 / rnh, 0.0, -tl / rnh)                       # d w_en / d dvE
+    en_N = (0.0, 0.0, -ve / (rnh * cl * cl) / rmh)            # d w_en / d dN
+    en_D = (ve / rnh**2, -vn / rmh**2, -ve * tl / rnh**2)     # d w_en / d dD
+    C = np.asarray(c_bn, dtype=float)
+    c = C.ravel().tolist()
+    fx, fy, fz = (float(x) for x in f_n)
+    vals = []
+    # phi-phi = -[w_in x]
+    vals += [0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0]
+    # phi-dv (cols 3, 4), phi-dr (cols 6, 8)
+    for i in range(3):
+        vals += [en_vN[i], en_vE[i], ie_N[i] + en_N[i], en_D[i]]
+    negc = [-x for x in c]
+    vals += negc                                                # phi-eps_b
+    vals += negc                                                # phi-eps_r
+    if layout.gyro_scale:
+        w0, w1, w2 = (float(x) for x in w_b)
+        vals += [-c[0] * w0, -c[1] * w1, -c[2] * w2, -c[3] * w0, -c[4] * w1, -c[5] * w2,
+                 -c[6] * w0, -c[7] * w1, -c[8] * w2]
+        vals += [-c[0] * w2, -c[1] * w2, -c[3] * w2, -c[4] * w2, -c[6] * w2, -c[7] * w2]
+    # dv-phi = [f^n x]
+    vals += [0.0, -fz, fy, fz, 0.0, -fx, -fy, fx, 0.0]
+    # dv-dv = -[(2 w_ie + w_en) x] + [v x] [d w_en/d dvN, d w_en/d dvE, 0]
+    ox, oy, oz = 2 * iex + enx, eny, 2 * iez + enz
+
+    def vcross(a):   # v x a
+        return (ve * a[2] - vd * a[1], vd * a[0] - vn * a[2], vn * a[1] - ve * a[0])
+
+    cn, ce = vcross(en_vN), vcross(en_vE)
+    vals += [0.0 + cn[0], oz + ce[0], -oy,
+             -oz + cn[1], 0.0 + ce[1], ox,
+             oy + cn[2], -ox + ce[2], 0.0]
+    # dv-dr: v x (2 d w_ie + d w_en) for dN, v x d w_en for dD, plus gravity
+    aN = vcross((2 * ie_N[0] + en_N[0], 2 * ie_N[1] + en_N[1], 2 * ie_N[2] + en_N[2]))
+    aD = vcross(en_D)
+    dg_dh = 0.5 * (earth.gravity(lat, h + 1.0) - earth.gravity(lat, h - 1.0))
+    dg_dL = 0.5 * (earth.gravity(lat + 1e-6, h) - earth.gravity(lat - 1e-6, h)) / 1e-6
+    vals += [aN[0], aD[0], aN[1], aD[1], aN[2] + dg_dL / rmh, aD[2] - dg_dh]
+    vals += c                                                   # dv-nabla
+    # dr-dr transport terms
+    vals += [-vd / rmh, vn / rmh, ve * tl / rmh, -vd / rnh - tl * vn / rmh, ve / rnh]
+    F = F0.copy()
+    F[rows, cols] = vals
+    return F
+
+
+def noise_density(layout: StateLayout, imu: ImuNoiseConfig, gnss_bias_std: float = 0.0) -> np.ndarray:
+    """Diagonal of G Q G^T (continuous). The white noises of gyro and accelerometer
+    are isotropic, so C_b^n Q C_n^b = Q (docs)."""
+    n = layout.n
+    q = np.zeros(n)
+    q[PHI] = imu.gyro_noise**2
+    q[DV] = imu.accel_noise**2
+    q[BG] = imu.gyro_bias_rw**2
+    q[GM] = 2.0 * imu.gyro_markov_std**2 / imu.gyro_markov_tau
+    q[BA] = imu.accel_bias_rw**2
+    if layout.gyro_scale:
+        q[layout.sg] = imu.gyro_scale_rw**2
+        q[layout.mg] = imu.gyro_scale_rw**2
+    if layout.gnss_bias:
+        q[layout.gb] = 2.0 * gnss_bias_std**2 / layout.gnss_bias_tau
+    q[layout.odo] = imu.odo_scale_rw**2
+    return q
+
+
+def discretise(F: np.ndarray, qc_diag: np.ndarray, dt: float, tau_markov: float) -> tuple[np.ndarray, np.ndarray]:
+    """Phi = I + A + A^2/2 + A^3/6 with A = F dt (GM block exact), and Q_k by the
+    third-order expansion of the Van Loan integral (docs)."""
+    n = F.shape[0]
+    A = F * dt
+    eye = np.eye(n)
+    Phi = eye + A @ (eye + 0.5 * A @ (eye + A / 3.0))
+    e = math.exp(-dt / tau_markov)
+    for i in range(12, 15):
+        Phi[i, i] = e
+    # Q_k = int_0^dt e^(F s) Qc e^(F^T s) ds to third order in dt:
+    # Qc dt + (F Qc + Qc F^T) dt^2/2 + (F^2 Qc + 2 F Qc F^T + Qc F^T^2) dt^3/6
+    B = F * qc_diag                     # F Qc
+    FB = F @ B
+    BFt = B @ F.T
+    Qd = (B + B.T) * (0.5 * dt * dt) + (FB + FB.T + 2.0 * BFt) * (dt ** 3 / 6.0)
+    Qd[np.diag_indices(n)] += qc_diag * dt
+    return Phi, Qd
+
+
+@dataclass
+class UpdateResult:
+    accepted: bool
+    nis: float
+    dof: int
+    dx: np.ndarray | None = None
+    innovation: np.ndarray | None = None
+    s_diag: np.ndarray | None = None
+
+
+class InsFilter:
+    """Covariance and closed-loop update of the error state (the state itself is
+    zero between updates: every estimate is fed back and reset)."""
+
+    def __init__(self, layout: StateLayout, imu: ImuNoiseConfig, p0_diag: np.ndarray,
+                 gnss_bias_std: float = 0.0):
+        self.layout = layout
+        self.imu = imu
+        self.n = layout.n
+        self.P = np.diag(np.asarray(p0_diag, dtype=float) ** 2)
+        self._p0 = self.P.copy()
+        self._qc = noise_density(layout, imu, gnss_bias_std)
+        self._eye = np.eye(self.n)
+        self.repairs = 0
+        self._n_checks = 0
+        self.extra_q = np.zeros(self.n)  # added process noise density (degraded IMU)
+
+    # ---------------------------------------------------------------- predict
+    def propagate(self, dt: float, c_bn, f_n, w_b, v_ned, lat, h) -> bool:
+        """P <- Phi P Phi^T + Q_k over dt. Returns False if the covariance had to be repaired."""
+        if dt <= 0.0:
+            return True
+        F = error_dynamics(self.layout, c_bn, f_n, w_b, v_ned, lat, h, self.imu.gyro_markov_tau)
+        qc = self._qc + self.extra_q
+        Phi, Qd = discretise(F, qc, dt, self.imu.gyro_markov_tau)
+        self.P = Phi @ self.P @ Phi.T + Qd
+        self._n_checks += 1
+        return self.check(full=self._n_checks % 10 == 0)
+
+    def inflate(self, sl, sigma) -> None:
+        """Add sigma^2 to the diagonal of the block `sl` (e.g. after a gap)."""
+        idx = range(*sl.indices(self.n)) if isinstance(sl, slice) else [sl]
+        s2 = np.broadcast_to(np.asarray(sigma, dtype=float) ** 2, (len(idx),))
+        for i, v in zip(idx, s2):
+            self.P[i, i] += float(v)
+
+    # ----------------------------------------------------------------- update
+    def nis(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
+        """Normalised innovation squared z^T (H P H^T + R)^-1 z without updating."""
+        R = np.asarray(R, dtype=float)
+        S = H @ self.P @ H.T + (np.diag(R) if R.ndim == 1 else R)
+        try:
+            v = float(z @ np.linalg.solve(S, z))
+        except np.linalg.LinAlgError:
+            return math.inf
+        return v if math.isfinite(v) else math.inf
+
+    def update(self, z, H, R, gate: float | None = None) -> UpdateResult:
+        """Kalman update with innovation z = (computed measurement) - (measured),
+        z = H x + v. Returns the error estimate dx (to be fed back) or rejects the
+        measurement when its NIS exceeds `gate`."""
+        z = np.asarray(z, dtype=float).reshape(-1)
+        H = np.asarray(H, dtype=float).reshape(z.size, self.n)
+        R = np.asarray(R, dtype=float)
+        if R.ndim == 1:
+            R = np.diag(R)
+        m = z.size
+        if not math.isfinite(float(z.sum()) + float(H.sum()) + float(R.sum())):
+            return UpdateResult(False, math.inf, m)
+        P = self.P
+        PHt = P @ H.T
+        S = H @ PHt + R                                          # eq. 14 denominator
+        try:
+            Sinv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            return UpdateResult(False, math.inf, m)
+        nis = float(z @ Sinv @ z)
+        if not math.isfinite(nis) or (gate is not None and nis > gate):
+            return UpdateResult(False, nis, m, innovation=z, s_diag=np.diag(S).copy())
+        K = PHt @ Sinv                                           # eq. 14
+        dx = K @ z                                               # eq. 15 (prior x = 0)
+        IKH = self._eye - K @ H
+        P = IKH @ P @ IKH.T + (K @ R) @ K.T                      # eq. 16, Joseph form
+        P += P.T
+        P *= 0.5
+        self.P = P
+        return UpdateResult(True, nis, m, dx=dx, innovation=z, s_diag=np.diag(S).copy())
+
+    # ------------------------------------------------------------- integrity
+    def check(self, full: bool = True) -> bool:
+        """Keep P symmetric positive definite. Returns False (and repairs) if it was not.
+        Without `full` only symmetry, finiteness and the diagonal are checked (the
+        propagation does the Cholesky test every 10th step)."""
+        P = self.P
+        if not math.isfinite(float(P.sum())):
+            self.P = self._p0.copy()
+            self.repairs += 1
+            return False
+        P = 0.5 * (P + P.T)
+        self.P = P
+        if float(np.min(np.diagonal(P))) > 0.0:
+            if not full:
+                return True
+            try:
+                np.linalg.cholesky(P)
+                return True
+            except np.linalg.LinAlgError:
+                pass
+        w, V = np.linalg.eigh(P)
+        floor = 1e-12 * max(1.0, float(np.max(np.abs(w))))
+        w = np.maximum(w, floor)
+        self.P = (V * w) @ V.T
+        self.P = 0.5 * (self.P + self.P.T)
+        self.repairs += 1
+        return False
+
+    def reset_covariance(self, p0_diag: np.ndarray | None = None) -> None:
+        self.P = np.diag(np.asarray(p0_diag, dtype=float) ** 2) if p0_diag is not None else self._p0.copy()
+
+
+# ---------------------------------------------------------------------------
+# Measurement models. Each returns the rows of H for the error state (the
+# derivations are in docs/derivations/ins-filter.md, "Measurements").
+
+def h_position(layout: StateLayout, c_bn: np.ndarray, lever_b: np.ndarray) -> np.ndarray:
+    """Position of a body point r_imu + C_b^n l, measured by GNSS:
+    z = r_point(INS) - r_GNSS = dr + [(C l) x] phi - b_r (+ white noise)."""
+    H = np.zeros((3, layout.n))
+    H[:, PHI] = skew(c_bn @ np.asarray(lever_b, dtype=float))
+    H[:, DR] = np.eye(3)
+    if layout.gnss_bias:
+        H[:, layout.gb] = -np.eye(3)
+    return H
+
+
+def h_euler(layout: StateLayout, pitch: float, yaw: float) -> np.ndarray:
+    """Rows of H for (pitch, yaw) of ZYX Euler angles as functions of phi:
+    d(pitch) = sin(yaw) phi_N - cos(yaw) phi_E,
+    d(yaw)   = -tan(pitch) (cos(yaw) phi_N + sin(yaw) phi_E) - phi_D."""
+    H = np.zeros((2, layout.n))
+    sy, cy = math.sin(yaw), math.cos(yaw)
+    tp = math.tan(pitch)
+    H[0, 0:3] = (sy, -cy, 0.0)
+    H[1, 0:3] = (-tp * cy, -tp * sy, -1.0)
+    return H
+
+
+def h_roll(layout: StateLayout, pitch: float, yaw: float) -> np.ndarray:
+    """Row of H for roll: d(roll) = -(cos(yaw) phi_N + sin(yaw) phi_E) / cos(pitch)."""
+    H = np.zeros((1, layout.n))
+    cp = math.cos(pitch)
+    H[0, 0:3] = (-math.cos(yaw) / cp, -math.sin(yaw) / cp, 0.0)
+    return H
+
+
+def euler_jacobian(pitch: float, yaw: float) -> np.ndarray:
+    """d(roll, pitch, yaw) / d(phi): 3x3."""
+    sy, cy = math.sin(yaw), math.cos(yaw)
+    cp = math.cos(pitch)
+    tp = math.tan(pitch)
+    return np.array([[-cy / cp, -sy / cp, 0.0],
+                     [sy, -cy, 0.0],
+                     [-tp * cy, -tp * sy, -1.0]])
+
+
+def body_point_velocity(c_bn: np.ndarray, v_ned: np.ndarray, w_eb_b: np.ndarray, lever_b: np.ndarray) -> np.ndarray:
+    """Velocity of a body point in the body frame: C_n^b v + w_eb^b x l."""
+    return c_bn.T @ np.asarray(v_ned, dtype=float) + np.cross(w_eb_b, lever_b)
+
+
+def h_body_velocity(layout: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b: np.ndarray,
+                    lever_b: np.ndarray) -> np.ndarray:
+    """3 rows of H for the body-frame velocity of a body point v_p^b = C_n^b v + w x l:
+    d(v_p^b) = -C_n^b [v x] phi + C_n^b dv - [l x] (eps_b + eps_r + diag(w) s_g + (m_x, m_y, 0) w_z)."""
+    H = np.zeros((3, layout.n))
+    cnb = c_bn.T
+    lx = skew(lever_b)
+    H[:, 0:6] = np.hstack([-cnb @ skew(v_ned), cnb])
+    H[:, 9:15] = np.hstack([-lx, -lx])
+    if layout.gyro_scale:
+        wb = np.asarray(w_b, dtype=float)
+        H[:, layout.sg] = -lx * wb.reshape(1, 3)
+        H[:, layout.mg] = -lx[:, 0:2] * float(wb[2])
+    return H
+
+
+def h_zero_rate(layout: StateLayout, w_b: np.ndarray) -> np.ndarray:
+    """Zero angular rate at rest: corrected gyro minus C_n^b w_ie^n = eps_b + eps_r + diag(w) s_g + m w_z."""
+    H = np.zeros((3, layout.n))
+    H[:, BG] = np.eye(3)
+    H[:, GM] = np.eye(3)
+    if layout.gyro_scale:
+        wb = np.asarray(w_b, dtype=float)
+        H[:, layout.sg] = np.diag(wb)
+        H[0, 21] = H[1, 22] = float(wb[2])
+    return H

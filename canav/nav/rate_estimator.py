@@ -1,0 +1,80 @@
+"""Body rates at the solution's time from mean-rate IMU samples.
+
+An IMU sample is the mean angular rate over (t_prev, t]; for a smoothly
+varying rate it equals the rate at the interval's midpoint, so reporting it
+at t lags by dt/2 (at 10 Hz in a headland turn entry, ~7 deg/s^2 * 0.05 s =
+0.35 deg/s). This estimator fits a straight line through the (midpoint, mean
+rate) pairs of the last `window` seconds (at least two samples) by least
+squares and evaluates it at t: no lag for a linearly varying rate, and the
+noise of the samples is averaged (10 Hz, 0.3 s: 1.2 sigma; 100 Hz, 0.3 s:
+0.37 sigma). Running sums make each call O(1).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+
+class RateEstimator:
+    def __init__(self, window: float = 0.3):
+        self.window = float(window)
+        self._d: deque = deque()
+        self._t0 = None
+        self._reset_sums()
+        self._n_since_rebuild = 0
+
+    def _reset_sums(self) -> None:
+        self.n = 0
+        self.sx = self.sxx = 0.0
+        self.sy = [0.0, 0.0, 0.0]
+        self.sxy = [0.0, 0.0, 0.0]
+
+    def reset(self) -> None:
+        self._d.clear()
+        self._t0 = None
+        self._reset_sums()
+
+    def _add(self, x, w, sign):
+        self.n += sign
+        self.sx += sign * x
+        self.sxx += sign * x * x
+        sy, sxy = self.sy, self.sxy
+        for i in range(3):
+            sy[i] += sign * w[i]
+            sxy[i] += sign * x * w[i]
+
+    def update(self, t: float, dt: float, w) -> tuple[float, float, float]:
+        """Add the mean rate w over (t - dt, t]; return the rate estimated at t."""
+        if self._t0 is None:
+            self._t0 = t
+        x = (t - 0.5 * dt) - self._t0
+        w = (float(w[0]), float(w[1]), float(w[2]))
+        self._d.append((x, w))
+        self._add(x, w, 1)
+        lim = t - self._t0 - self.window
+        d = self._d
+        while len(d) > 2 and d[0][0] < lim:
+            x0, w0 = d.popleft()
+            self._add(x0, w0, -1)
+        self._n_since_rebuild += 1
+        if self._n_since_rebuild > 2000:
+            # re-reference and rebuild the sums (bounded rounding error)
+            self._n_since_rebuild = 0
+            shift = d[0][0]
+            items = [(xx - shift, ww) for xx, ww in d]
+            self._t0 += shift
+            self._d = deque(items)
+            self._reset_sums()
+            for xx, ww in items:
+                self._add(xx, ww, 1)
+        n = self.n
+        xe = t - self._t0
+        den = n * self.sxx - self.sx * self.sx
+        if n < 2 or den <= 1e-12 * max(1.0, n * self.sxx):
+            return w
+        out = []
+        for i in range(3):
+            b = (n * self.sxy[i] - self.sx * self.sy[i]) / den
+            a = (self.sy[i] - b * self.sx) / n
+            out.append(a + b * xe)
+        return out[0], out[1], out[2]
