@@ -174,10 +174,21 @@ def heading_from_velocity(v_north: float, v_east: float, sigma_v) -> tuple[float
     return yaw, std
 
 
+_BAD_IMU_INT = int(_BAD_IMU)
+_isfinite = math.isfinite
+
+
 def _sample_ok(s: ImuSample) -> bool:
-    if s.flags & _BAD_IMU:
+    if int(s.flags) & _BAD_IMU_INT:
         return False
-    return bool(np.all(np.isfinite(s.gyro)) and np.all(np.isfinite(s.accel)))
+    g, a = s.gyro, s.accel
+    try:
+        if len(g) == 3 and len(a) == 3:
+            return (_isfinite(g[0]) and _isfinite(g[1]) and _isfinite(g[2])
+                    and _isfinite(a[0]) and _isfinite(a[1]) and _isfinite(a[2]))
+    except TypeError:
+        pass
+    return bool(np.all(np.isfinite(g)) and np.all(np.isfinite(a)))
 
 
 class StationaryDetector:
@@ -194,12 +205,37 @@ class StationaryDetector:
     def __init__(self, cfg: AlignmentConfig | None = None):
         self.cfg = cfg or AlignmentConfig()
         self._buf: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
+        self._vals: deque[tuple] = deque()   # the window's six components as floats (gyro, accel)
         self._t_last: float | None = None
         self._hint: tuple[float, float] | None = None
         self.stationary = False
+        self._clear_sums()
+
+    def _clear_sums(self) -> None:
+        # running sums of (x - k) and (x - k)^2 per component about a reference k
+        # near the data (no cancellation in the variance); rebuilt now and then
+        self._k = None
+        self._s1 = [0.0] * 6
+        self._s2 = [0.0] * 6
+        self._n_since_rebuild = 0
+
+    def _rebuild_sums(self) -> None:
+        vals = self._vals
+        k = vals[-1] if vals else None
+        s1 = [0.0] * 6
+        s2 = [0.0] * 6
+        for v in vals:
+            for i in range(6):
+                d = v[i] - k[i]
+                s1[i] += d
+                s2[i] += d * d
+        self._k, self._s1, self._s2 = k, s1, s2
+        self._n_since_rebuild = 0
 
     def reset(self) -> None:
         self._buf.clear()
+        self._vals.clear()
+        self._clear_sums()
         self._t_last = None
         self.stationary = False
 
@@ -226,9 +262,30 @@ class StationaryDetector:
         if self._t_last is not None and (s.t <= self._t_last or s.t - self._t_last > cfg.max_gap):
             self.reset()
         self._t_last = s.t
-        self._buf.append((s.t, np.asarray(s.gyro, dtype=float), np.asarray(s.accel, dtype=float)))
-        while self._buf and s.t - self._buf[0][0] > cfg.window:
-            self._buf.popleft()
+        g = np.asarray(s.gyro, dtype=float)
+        a = np.asarray(s.accel, dtype=float)
+        self._buf.append((s.t, g, a))
+        v = (float(g[0]), float(g[1]), float(g[2]), float(a[0]), float(a[1]), float(a[2]))
+        self._vals.append(v)
+        k = self._k
+        if k is None:
+            self._k = k = v
+        s1, s2 = self._s1, self._s2
+        for i in range(6):
+            d = v[i] - k[i]
+            s1[i] += d
+            s2[i] += d * d
+        buf, vals = self._buf, self._vals
+        while buf and s.t - buf[0][0] > cfg.window:
+            buf.popleft()
+            old = vals.popleft()
+            for i in range(6):
+                d = old[i] - k[i]
+                s1[i] -= d
+                s2[i] -= d * d
+        self._n_since_rebuild += 1
+        if self._n_since_rebuild >= 1000 or not buf:
+            self._rebuild_sums()   # bounded rounding of the running sums, and a reference near the data
         self.stationary = self._test(s.t)
         return self.stationary
 
@@ -243,15 +300,18 @@ class StationaryDetector:
         if self._hint is not None and t - self._hint[0] <= cfg.speed_hint_timeout \
                 and self._hint[1] > self._hint[2]:
             return False
-        g = np.array([b[1] for b in self._buf])
-        a = np.array([b[2] for b in self._buf])
-        if np.any(a.std(axis=0) > cfg.accel_std_max):
+        # population (ddof 0) std and mean of each component over the window
+        s1, s2, k = self._s1, self._s2, self._k
+        std = [math.sqrt(max((s2[i] - s1[i] * s1[i] / n) / n, 0.0)) for i in range(6)]
+        mean = [k[i] + s1[i] / n for i in range(6)]
+        if max(std[3], std[4], std[5]) > cfg.accel_std_max:
             return False
-        if abs(float(np.linalg.norm(a.mean(axis=0))) - cfg.gravity) > cfg.accel_mag_tol:
+        if abs(math.sqrt(mean[3] * mean[3] + mean[4] * mean[4] + mean[5] * mean[5]) - cfg.gravity) \
+                > cfg.accel_mag_tol:
             return False
-        if np.any(g.std(axis=0) > cfg.gyro_std_max):
+        if max(std[0], std[1], std[2]) > cfg.gyro_std_max:
             return False
-        if float(np.linalg.norm(g.mean(axis=0))) > cfg.gyro_mag_max:
+        if math.sqrt(mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]) > cfg.gyro_mag_max:
             return False
         return True
 

@@ -102,6 +102,11 @@ class NavConfig:
     gnss_gap: float = 0.5           # s without a used fix -> COASTING
     coast_limit: float = 40.0       # s of coasting -> INVALID (COAST_LIMIT)
     imu_fault_limit: float = 1.0    # s of unusable IMU data -> INVALID
+    # a held (last good) IMU value bridges unusable samples; its error model:
+    held_rate_rw: float = 1.0 * _DEG   # rad/s/sqrt(s), random walk of the true rate away from the held one
+    held_rate_white: float = 0.1 * _DEG  # rad/sqrt(s), plus a white part (vibration)
+    held_accel_rw: float = 0.5        # m/s^2/sqrt(s), the same for the specific force
+    held_accel_white: float = 0.1     # m/s/sqrt(s)
 
     # --- measurement noise ---
     nhc_sigma_lat: float = 0.03     # m/s, lateral velocity of the rear axle

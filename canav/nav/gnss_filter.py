@@ -99,6 +99,18 @@ def _expand(m1: np.ndarray, diag3: np.ndarray) -> np.ndarray:
     return (m1[:, None, :, None] * d[None, :, None, :]).reshape(12, 12)   # == np.kron(m1, d)
 
 
+# Per-axis view of the 12-state order [p(3), v(3), a(3), k(3)]: axis j owns the
+# states (j, 3 + j, 6 + j, 9 + j). The model is block diagonal per axis (Phi and Q
+# are kron(m1, diag)), so while P has no cross-axis terms and R is diagonal the
+# filter is three independent 4-state chains, updated together as (3, 4, 4) stacks.
+_AXIS_IDX = np.arange(12).reshape(4, 3).T              # (3, 4)
+_AXIS_R = _AXIS_IDX[:, :, None]
+_AXIS_C = _AXIS_IDX[:, None, :]
+_CROSS_AXIS = np.ones((12, 12), dtype=bool)
+_CROSS_AXIS[_AXIS_R, _AXIS_C] = False                  # True where two different axes meet
+_EYE4 = np.eye(4)
+
+
 def fading_factor(nu: np.ndarray, a_mat: np.ndarray, b_mat: np.ndarray,
                   eps) -> tuple[float, np.ndarray]:
     """Adaptive fading factor s (eq. 32-33) and the per-component s(i).
@@ -159,6 +171,7 @@ class GnssDynamicFilter:
         m = np.array([self.cfg.jerk_rate_psd_h, self.cfg.jerk_rate_psd_h, self.cfg.jerk_rate_psd_v])
         self._q_axes = m
         self._eps1 = float(chi2.ppf(self.cfg.fading_confidence, 1))
+        self._model_cache = None
 
     # ---------------------------------------------------------------- model
     def transition(self, dt: float) -> np.ndarray:
@@ -206,8 +219,8 @@ class GnssDynamicFilter:
             return
         h_ok = fix.height is not None and math.isfinite(float(fix.height))
         if not (math.isfinite(t) and math.isfinite(fix.lat) and math.isfinite(fix.lon)
-                and abs(fix.lat) <= math.pi / 2 and np.all(np.isfinite(r_full))
-                and np.all(np.diag(r_full) > 0.0)):
+                and abs(fix.lat) <= math.pi / 2 and np.isfinite(r_full).all()
+                and (r_full.diagonal() > 0.0).all()):
             self.flags |= GnssFilterFlag.BAD_FIX
             return
         if fix.height is not None and not h_ok:
@@ -235,13 +248,85 @@ class GnssDynamicFilter:
         idx = np.array([0, 1, 2]) if h_ok else np.array([0, 1])
         if not h_ok:
             self.flags |= GnssFilterFlag.NO_HEIGHT
+        if not (r_full[0, 1] or r_full[0, 2] or r_full[1, 2]) and not self.P[_CROSS_AXIS].any():
+            # no cross-axis terms: three independent 4-state chains (same values)
+            s, s_i, nu, S, A, B, nis = self._update_axes(dt, z_full, r_full, len(idx))
+        else:
+            s, s_i, nu, S, A, B, nis = self._update_full(dt, z_full, r_full, idx)
+        self.t = t
+        self.fading_factor = s
+        self.fading_terms = s_i
+        if s > 1.0:
+            self.flags |= GnssFilterFlag.FADING
+        self.innovation = nu
+        self.innovation_cov = S
+        self.A, self.B = A, B
+        self.nis = nis
+        self.nis_dof = len(idx)
+        self.n_updates += 1
+        self._cap_unobserved()
+        self._recentre()
+
+    def _model(self, dt: float) -> tuple:
+        """(dt, Phi 4x4, Q 4x4 for q = 1, per-axis Q (3, 4, 4)), cached for the last dt."""
+        c = self._model_cache
+        if c is None or c[0] != dt:
+            q1 = process_noise_1d(dt, 1.0)
+            c = (dt, transition_1d(dt), q1, q1[None, :, :] * self._q_axes[:, None, None])
+            self._model_cache = c
+        return c
+
+    def _update_axes(self, dt: float, z_full: np.ndarray, r_full: np.ndarray, m: int) -> tuple:
+        """Predict and update with P block diagonal per axis and R diagonal: the
+        equations of _update_full on each axis' (p, v, a, k) chain; the first m
+        axes are measured."""
+        cfg = self.cfg
+        _, phi, _, qa = self._model(dt)
+        x_pred = self.x[_AXIS_IDX] @ phi.T                     # eq. 12, (3, 4)
+        ppp = phi @ self.P[_AXIS_R, _AXIS_C] @ phi.T           # Phi P Phi^T, (3, 4, 4)
+        rd = [float(r_full[j, j]) for j in range(m)]
+        nu = [float(z_full[j]) - float(x_pred[j, 0]) for j in range(m)]   # eq. 19
+        a_d = [float(ppp[j, 0, 0]) for j in range(m)]          # eq. 25 (diagonal)
+        b_d = [float(qa[j, 0, 0]) + rd[j] for j in range(m)]   # eq. 26 (diagonal)
+        if cfg.adaptive:
+            eps = self._eps1
+            s_i = [nu[j] * nu[j] / (a_d[j] * eps) - b_d[j] / a_d[j] if a_d[j] > 0.0 else -math.inf
+                   for j in range(m)]                          # eq. 32
+            s = min(max(1.0, max(s_i)), cfg.fading_max)        # eq. 33
+        else:
+            s, s_i = 1.0, [0.0] * m
+        p_pred = s * ppp + qa                                  # eq. 20 (eq. 13 when s = 1)
+        sd = [float(p_pred[j, 0, 0]) + rd[j] for j in range(m)]   # eq. 27: J_k = s A_k + B_k
+        K = np.zeros((3, 4))
+        rk = np.zeros((3, 4))
+        for j in range(m):
+            K[j] = p_pred[j, 0, :] / sd[j]                     # eq. 14
+            rk[j] = K[j] * rd[j]
+        x_new = x_pred + K * np.array(nu + [0.0] * (3 - m))[:, None]   # eq. 15
+        ikh = _EYE4 - K[:, :, None] * _EYE4[0][None, None, :]
+        # eq. 16 in Joseph form (same value, keeps P symmetric positive definite)
+        pa = ikh @ p_pred @ ikh.transpose(0, 2, 1) + rk[:, :, None] * K[:, None, :]
+        P = np.zeros((12, 12))
+        P[_AXIS_R, _AXIS_C] = pa
+        self.P = 0.5 * (P + P.T)
+        x = np.empty(12)
+        x[_AXIS_IDX] = x_new
+        self.x = x
+        nis = 0.0
+        for j in range(m):
+            nis += nu[j] * (nu[j] / sd[j])                     # eq. 22-23
+        return (s, np.array(s_i), np.array(nu), np.diag(sd), np.diag(a_d), np.diag(b_d), nis)
+
+    def _update_full(self, dt: float, z_full: np.ndarray, r_full: np.ndarray, idx: np.ndarray) -> tuple:
+        """Predict and update in the full 12-state form (any P and R)."""
+        cfg = self.cfg
         z = z_full[idx]
         r = r_full[np.ix_(idx, idx)]
         H = np.zeros((len(idx), 12))                    # eq. 11: H = [I 0 0 0]
         H[np.arange(len(idx)), idx] = 1.0
-
-        phi = self.transition(dt)
-        q = self.process_noise(dt)
+        _, phi1, q1, _ = self._model(dt)
+        phi = _expand(phi1, np.ones(3))
+        q = _expand(q1, self._q_axes)
         x_pred = phi @ self.x                           # eq. 12
         ppp = phi @ self.P @ phi.T
         nu = z - H @ x_pred                             # eq. 19
@@ -258,21 +343,10 @@ class GnssDynamicFilter:
         self.x = x_pred + K @ nu                        # eq. 15
         ikh = np.eye(12) - K @ H
         # eq. 16 in Joseph form (same value, keeps P symmetric positive definite)
-        self.P = ikh @ p_pred @ ikh.T + K @ r @ K.T
-        self.P = 0.5 * (self.P + self.P.T)
-        self.t = t
-        self.fading_factor = s
-        self.fading_terms = s_i
-        if s > 1.0:
-            self.flags |= GnssFilterFlag.FADING
-        self.innovation = nu
-        self.innovation_cov = S
-        self.A, self.B = A, B
-        self.nis = float(nu @ np.linalg.solve(S, nu))   # eq. 22-23
-        self.nis_dof = len(idx)
-        self.n_updates += 1
-        self._cap_unobserved()
-        self._recentre()
+        P = ikh @ p_pred @ ikh.T + K @ r @ K.T
+        self.P = 0.5 * (P + P.T)
+        nis = float(nu @ np.linalg.solve(S, nu))        # eq. 22-23
+        return s, s_i, nu, S, A, B, nis
 
     def _cap_unobserved(self) -> None:
         """An axis without measurements (height missing for long) grows as t^7;

@@ -148,6 +148,10 @@ class Navigator:
         self._last_good = None          # (w corrected, f corrected)
         self._bad_time = 0.0            # s of consecutive unusable IMU data
         self._bad_dt_acc = 0.0          # unusable dt in the current covariance interval
+        self._held_g = [0.0, 0.0]       # (held time before, after) of the gyro in this interval
+        self._held_a = [0.0, 0.0]       # the same for the accelerometer
+        self._held_g_run = 0.0          # s the gyro output has been held (consecutive)
+        self._held_a_run = 0.0
         self._w_c = (0.0, 0.0, 0.0)
         self._w_out = (0.0, 0.0, 0.0)
         self.rate_est = RateEstimator(c.rate_window)
@@ -275,6 +279,7 @@ class Navigator:
             w = self._correct_gyro(gx, gy, gz)
             f = (ax - self.ba[0], ay - self.ba[1], az - self.ba[2])
             self._bad_time = 0.0
+            self._held_g_run = self._held_a_run = 0.0
         else:
             self.stats["imu_bad"] += 1
             # hold the last good corrected values; the covariance is inflated
@@ -285,12 +290,16 @@ class Navigator:
                 f = (gv * math.sin(p), -gv * math.sin(r) * math.cos(p), -gv * math.cos(r) * math.cos(p))
             else:
                 w, f = self._last_good
-            if gyro_ok and not (sf & _IF_SATURATED):
+            g_held = not (gyro_ok and not (sf & _IF_SATURATED))
+            a_held = not (accel_ok and not (sf & _IF_SATURATED))
+            if not g_held:
                 w = self._correct_gyro(gx, gy, gz)
-            if accel_ok and not (sf & _IF_SATURATED):
+            if not a_held:
                 f = (ax - self.ba[0], ay - self.ba[1], az - self.ba[2])
             self._bad_time += dt
             self._bad_dt_acc += dt
+            self._hold(self._held_g, "_held_g_run", g_held, dt)
+            self._hold(self._held_a, "_held_a_run", a_held, dt)
             self.ins.reset_history()
         if usable:
             self._last_good = (w, f)
@@ -339,6 +348,19 @@ class Navigator:
             self._speed_update(sp, t)
 
         return self._solution(t, flags)
+
+    def _hold(self, acc: list, run_name: str, held: bool, dt: float) -> None:
+        """Book-keeping of a held sensor half: acc = [consecutive held time at the
+        start of its first held sample in this covariance interval, at the end of
+        its last]; a usable half ends the run."""
+        run = getattr(self, run_name)
+        if not held:
+            setattr(self, run_name, 0.0)
+            return
+        if acc[1] <= acc[0]:
+            acc[0] = run
+        setattr(self, run_name, run + dt)
+        acc[1] = run + dt
 
     def _correct_gyro(self, gx: float, gy: float, gz: float) -> tuple:
         """Corrected rate: (w_meas - bias) / (1 + s), minus the yaw rate's misalignment share."""
@@ -630,10 +652,22 @@ class Navigator:
             b[1] *= e
             b[2] *= e
         if self._bad_dt_acc > 0.0:
-            # unusable IMU data were held: heading/attitude and velocity uncertainty grows
-            bd = self._bad_dt_acc
-            kf.inflate(PHI, 5.0 * _DEG * math.sqrt(bd))
-            kf.inflate(DV, 1.0 * math.sqrt(bd))
+            # unusable IMU data were replaced by the last good ones (a constant-rate,
+            # constant-specific-force bridge): the error of a held value grows like a
+            # random walk of the rate (acceleration), so the attitude error of the
+            # held gyro has variance q (T1^3 - T0^3) / 3 over the held time T0..T1
+            # (docs/derivations/ins-filter.md, "Degraded input")
+            c = self.cfg
+            g0, g1 = self._held_g
+            if g1 > g0:
+                kf.inflate(PHI, math.sqrt(c.held_rate_rw ** 2 * (g1 ** 3 - g0 ** 3) / 3.0
+                                          + c.held_rate_white ** 2 * (g1 - g0)))
+            a0, a1 = self._held_a
+            if a1 > a0:
+                kf.inflate(DV, math.sqrt(c.held_accel_rw ** 2 * (a1 ** 3 - a0 ** 3) / 3.0
+                                         + c.held_accel_white ** 2 * (a1 - a0)))
+            self._held_g[:] = [0.0, 0.0]
+            self._held_a[:] = [0.0, 0.0]
             self._bad_dt_acc = 0.0
         if not ok:
             self.stats["cov_repairs"] += 1

@@ -48,14 +48,33 @@ class RateEstimator:
         if self._t0 is None:
             self._t0 = t
         x = (t - 0.5 * dt) - self._t0
-        w = (float(w[0]), float(w[1]), float(w[2]))
-        self._d.append((x, w))
-        self._add(x, w, 1)
-        lim = t - self._t0 - self.window
+        w0, w1, w2 = float(w[0]), float(w[1]), float(w[2])
+        w = (w0, w1, w2)
         d = self._d
+        d.append((x, w))
+        # the sums, unrolled (same operations as _add)
+        self.n += 1
+        self.sx += x
+        self.sxx += x * x
+        sy, sxy = self.sy, self.sxy
+        sy[0] += w0
+        sy[1] += w1
+        sy[2] += w2
+        sxy[0] += x * w0
+        sxy[1] += x * w1
+        sxy[2] += x * w2
+        lim = t - self._t0 - self.window
         while len(d) > 2 and d[0][0] < lim:
-            x0, w0 = d.popleft()
-            self._add(x0, w0, -1)
+            x0, (u0, u1, u2) = d.popleft()
+            self.n -= 1
+            self.sx -= x0
+            self.sxx -= x0 * x0
+            sy[0] -= u0
+            sy[1] -= u1
+            sy[2] -= u2
+            sxy[0] -= x0 * u0
+            sxy[1] -= x0 * u1
+            sxy[2] -= x0 * u2
         self._n_since_rebuild += 1
         if self._n_since_rebuild > 2000:
             # re-reference and rebuild the sums (bounded rounding error)
@@ -68,13 +87,15 @@ class RateEstimator:
             for xx, ww in items:
                 self._add(xx, ww, 1)
         n = self.n
+        sx = self.sx
         xe = t - self._t0
-        den = n * self.sxx - self.sx * self.sx
+        den = n * self.sxx - sx * sx
         if n < 2 or den <= 1e-12 * max(1.0, n * self.sxx):
             return w
-        out = []
-        for i in range(3):
-            b = (n * self.sxy[i] - self.sx * self.sy[i]) / den
-            a = (self.sy[i] - b * self.sx) / n
-            out.append(a + b * xe)
-        return out[0], out[1], out[2]
+        sy, sxy = self.sy, self.sxy
+        b0 = (n * sxy[0] - sx * sy[0]) / den
+        b1 = (n * sxy[1] - sx * sy[1]) / den
+        b2 = (n * sxy[2] - sx * sy[2]) / den
+        return ((sy[0] - b0 * sx) / n + b0 * xe,
+                (sy[1] - b1 * sx) / n + b1 * xe,
+                (sy[2] - b2 * sx) / n + b2 * xe)

@@ -1,0 +1,65 @@
+"""`canav run`, `canav replay`, `canav demo` (the service's sub-commands)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("run", help="run the navigation/guidance daemon on the CAN bus",
+                              description="The canav daemon (systemd Type=notify): "
+                                          "CAN frames -> navigation -> guidance -> CAN frames.")
+    p.add_argument("--config", required=True, help="YAML configuration (config/canav.example.yaml)")
+    p.set_defaults(func=_run)
+
+    p = subparsers.add_parser("replay", help="run a CAN log through the daemon's pipeline",
+                              description="Replay a candump -L log (or any python-can log format) "
+                                          "through the daemon's pipeline; write what canav would send.")
+    p.add_argument("input", help="input log (candump -L .log, .asc, .blf, ...)")
+    p.add_argument("--config", required=True, help="YAML configuration")
+    p.add_argument("--out", required=True, help="output candump -L log")
+    p.add_argument("--realtime", action="store_true", help="pace the replay at the log's own speed")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: when stderr is a terminal)")
+    p.set_defaults(func=_replay)
+
+    p = subparsers.add_parser("demo", help="simulated field run through the daemon's pipeline",
+                              description="Simulate a tractor field run, put its sensor frames through "
+                                          "the daemon's pipeline and report accuracy against truth.")
+    p.add_argument("--scenario", default="short", help="canav.sim scenario (default: short)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", default="out/demo", help="directory for the plots and logs")
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=_demo)
+
+
+def _run(args) -> int:
+    from canav.service.daemon import main_run
+    return main_run(args.config)
+
+
+def _replay(args) -> int:
+    from canav.service.config import ConfigError, load_config
+    from canav.service.replay import replay
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        print(f"canav replay: configuration {args.config}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        res = replay(args.input, cfg, args.out, realtime=args.realtime, show_progress=args.progress)
+    except (OSError, ValueError) as exc:
+        print(f"canav replay: {exc}", file=sys.stderr)
+        return 1
+    st = res.pipeline.stats
+    print(f"{res.frames_in} frames in ({res.log_seconds:.1f} s of log) -> {res.frames_out} frames out "
+          f"in {res.wall_seconds:.2f} s ({res.frames_per_second:,.0f} frames/s, "
+          f"{res.realtime_factor:,.0f} x real time); decode errors {dict(st.decode_errors)}; "
+          f"time jumps {st.time_jumps}; silences {st.silence_events}", file=sys.stderr)
+    return 0
+
+
+def _demo(args) -> int:
+    from canav.service.demo import demo
+    return demo(args.scenario, seed=args.seed, out_dir=args.out, plots=not args.no_plots)

@@ -1,0 +1,434 @@
+"""`canav run --config FILE`: the asyncio daemon around the one Pipeline.
+
+* Any python-can interface of the configuration (socketcan on the tractor,
+  virtual in tests). Frames are read through the bus's file descriptor on the
+  event loop (loop.add_reader on bus.fileno(), draining with recv(0)) where the
+  interface has one, else through can.Notifier; sensor time is the frames'
+  receive timestamps (kernel timestamps on SocketCAN).
+* Kernel CAN filters: only the PGNs (and sources, where configured) canav
+  reads, plus frames using canav's own address (address conflicts), reach
+  Python; a flood of unrelated traffic costs no Python time.
+* systemd Type=notify: READY=1 when the bus is open, STATUS=... every
+  service.status_interval, WATCHDOG=1 at half of WATCHDOG_USEC from the event
+  loop's tick task (a stuck loop stops the pings), STOPPING=1 on exit.
+  sd_notify is written here: one datagram to the AF_UNIX socket NOTIFY_SOCKET.
+* SIGTERM/SIGINT: clean exit within a second. SIGHUP: reload the guidance line.
+* Interface down/up, bus errors: the bus is closed and reopened with
+  exponential backoff (bus.reconnect_min .. reconnect_max), flagged in STATUS
+  and the log; the pipeline flags the gap itself (silence, time jump).
+* Logs go to stderr; under journald (JOURNAL_STREAM set) with <N> priority
+  prefixes, which journald turns into log levels.
+* Optional recording of every received frame to a rotating candump -L log.
+* Hosts the guidance control socket (canav.guidance.control.ControlServer).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import logging
+import os
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+
+import can
+
+from canav.bus import j1939 as J
+from canav.service.config import Config, ConfigError
+from canav.service.pipeline import INPUT_PGNS, Pipeline
+from canav.service.replay import format_candump
+
+log = logging.getLogger("canav")
+
+TICK = 0.05
+
+
+# ---------------------------------------------------------------------------- systemd
+
+def sd_notify(state: str, env: dict | None = None) -> bool:
+    """Send one sd_notify datagram ("READY=1", "STATUS=...") to $NOTIFY_SOCKET.
+    Returns False when not running under systemd (no socket) or on error."""
+    path = (env if env is not None else os.environ).get("NOTIFY_SOCKET")
+    if not path:
+        return False
+    if path.startswith("@"):
+        path = "\0" + path[1:]          # abstract namespace
+    try:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC) as s:
+            s.connect(path)
+            s.sendall(state.encode("utf-8", "replace"))
+        return True
+    except OSError as exc:
+        log.debug("sd_notify(%s) failed: %s", state, exc)
+        return False
+
+
+def watchdog_interval(env: dict | None = None) -> float | None:
+    """Half of WATCHDOG_USEC in seconds when the watchdog is meant for us."""
+    env = env if env is not None else os.environ
+    usec = env.get("WATCHDOG_USEC")
+    pid = env.get("WATCHDOG_PID")
+    if not usec:
+        return None
+    if pid and pid.isdigit() and int(pid) != os.getpid():
+        return None
+    try:
+        return max(0.01, int(usec) / 2e6)
+    except ValueError:
+        return None
+
+
+class JournalFormatter(logging.Formatter):
+    PRIO = {logging.DEBUG: 7, logging.INFO: 6, logging.WARNING: 4, logging.ERROR: 3, logging.CRITICAL: 2}
+
+    def __init__(self, journal: bool) -> None:
+        super().__init__("%(name)s: %(message)s" if journal else "%(asctime)s %(levelname)s %(name)s: %(message)s")
+        self.journal = journal
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = super().format(record)
+        if self.journal:
+            prio = self.PRIO.get(record.levelno, 6)
+            return "\n".join(f"<{prio}>{line}" for line in text.splitlines())
+        return text
+
+
+def setup_logging(level: str = "info") -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(JournalFormatter(bool(os.environ.get("JOURNAL_STREAM"))))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(getattr(logging, level.upper(), logging.INFO))
+
+
+# ---------------------------------------------------------------------------- helpers
+
+def kernel_filters(config: Config, own_address: int) -> list[dict]:
+    """python-can filters (applied by the kernel on SocketCAN) for canav's inputs."""
+    s = config.sensors
+    sources = {J.PGN_ARI: s.imu.sources, J.PGN_ACCS: s.imu.sources,
+               J.PGN_POSITION_RAPID: s.gnss.sources, J.PGN_COG_SOG: s.gnss.sources,
+               J.PGN_GNSS_POSITION: s.gnss.sources, J.PGN_GNSS_DOPS: s.gnss.sources,
+               J.PGN_WHEEL_SPEED: s.speed.sources, J.PGN_GROUND_SPEED: s.speed.sources,
+               J.PGN_GUIDANCE_MACHINE_STATUS: s.steering.sources}
+    out = []
+    for pgn in INPUT_PGNS:
+        if J.is_pdu1(pgn):
+            can_id, mask = (pgn & 0x3FF00) << 8, 0x3FF0000
+        else:
+            can_id, mask = pgn << 8, 0x3FFFF00
+        srcs = sources.get(pgn)
+        if srcs:
+            out += [{"can_id": can_id | sa, "can_mask": mask | 0xFF, "extended": True} for sa in srcs]
+        else:
+            out.append({"can_id": can_id, "can_mask": mask, "extended": True})
+    if own_address <= 0xFD:
+        out.append({"can_id": own_address, "can_mask": 0xFF, "extended": True})
+    return out
+
+
+class RotatingCandump:
+    """candump -L recording of the raw bus, rotated at max_bytes (.1 newest)."""
+
+    def __init__(self, path: str | Path, max_bytes: int, backups: int, channel: str) -> None:
+        self.path = Path(path)
+        self.max_bytes = max_bytes
+        self.backups = backups
+        self.channel = channel
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "a", encoding="ascii")
+        self._size = self._fh.tell()
+
+    def write(self, msg: can.Message) -> None:
+        line = format_candump(msg, self.channel) + "\n"
+        self._fh.write(line)
+        self._size += len(line)
+        if self._size >= self.max_bytes:
+            self.rotate()
+
+    def rotate(self) -> None:
+        self._fh.close()
+        if self.backups > 0:
+            name = self.path.name
+            self.path.with_name(f"{name}.{self.backups}").unlink(missing_ok=True)
+            for i in range(self.backups - 1, 0, -1):
+                src = self.path.with_name(f"{name}.{i}")
+                if src.exists():
+                    src.replace(self.path.with_name(f"{name}.{i + 1}"))
+            self.path.replace(self.path.with_name(f"{name}.1"))
+        self._fh = open(self.path, "w", encoding="ascii")
+        self._size = 0
+
+    def flush(self) -> None:
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+# ---------------------------------------------------------------------------- daemon
+
+class Daemon:
+    """One running canav service; `await run()` until `stop()` (or a signal)."""
+
+    def __init__(self, config: Config, config_path: str | Path | None = None, env: dict | None = None,
+                 install_signals: bool = True) -> None:
+        self.config = config
+        self.config_path = config_path
+        self.env = env if env is not None else os.environ
+        self.install_signals = install_signals
+        self.pipeline = Pipeline(config)
+        self.bus: can.BusABC | None = None
+        self.bus_state = "closed"
+        self.reconnects = 0
+        self.bus_errors = 0
+        self.send_errors = 0
+        self.received = 0
+        self.down_since: float | None = None
+        self._notifier: can.Notifier | None = None
+        self._fd: int | None = None
+        self._stop: asyncio.Event | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._reconnect_task: asyncio.Task | None = None
+        self._filters_for: int | None = None
+        self.recorder: RotatingCandump | None = None
+        self.control = None
+
+    # ---- bus
+    def _open_bus(self) -> None:
+        b = self.config.bus
+        kw = dict(interface=b.interface, channel=b.channel, receive_own_messages=b.receive_own_messages)
+        if b.interface not in ("socketcan", "virtual"):
+            kw["bitrate"] = b.bitrate
+        if b.kernel_filters:
+            kw["can_filters"] = kernel_filters(self.config, self.pipeline.address)
+            self._filters_for = self.pipeline.address
+        bus = can.Bus(**kw)
+        self.bus = bus
+        loop = self._loop
+        try:
+            fd = bus.fileno()
+        except (NotImplementedError, AttributeError, OSError):
+            fd = -1
+        if isinstance(fd, int) and fd >= 0:
+            self._fd = fd
+            loop.add_reader(fd, self._readable)
+        else:
+            self._notifier = can.Notifier(bus, [self._on_message], timeout=0.1, loop=loop)
+        self.bus_state = "up"
+        log.info("bus open: %s %s (%s)", b.interface, b.channel, "fd on the event loop" if self._fd is not None
+                 else "notifier thread")
+
+    def _close_bus(self) -> None:
+        if self._fd is not None and self._loop is not None:
+            try:
+                self._loop.remove_reader(self._fd)
+            except (ValueError, OSError):
+                pass
+            self._fd = None
+        if self._notifier is not None:
+            self._notifier.stop(timeout=0.2)
+            self._notifier = None
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except Exception as exc:        # noqa: BLE001 - a broken bus must not stop the daemon
+                log.debug("bus shutdown: %s", exc)
+            self.bus = None
+
+    def _bus_lost(self, exc: Exception) -> None:
+        if self.bus_state != "up":
+            return
+        self.bus_errors += 1
+        self.bus_state = "down"
+        self.down_since = time.time()
+        log.warning("bus %s lost: %s; reconnecting", self.config.bus.channel, exc)
+        sd_notify(f"STATUS=bus {self.config.bus.channel} down: {exc}", self.env)
+        self._close_bus()
+        if self._reconnect_task is None or self._reconnect_task.done():
+            self._reconnect_task = self._loop.create_task(self._reconnect())
+
+    async def _reconnect(self) -> None:
+        b = self.config.bus
+        delay = b.reconnect_min
+        while not self._stop.is_set():
+            await asyncio.sleep(delay)
+            try:
+                self._open_bus()
+                if not self._probe_up():
+                    raise can.CanOperationError(f"{b.channel} is not up")
+            except (can.CanError, OSError, ValueError) as exc:
+                self._close_bus()
+                self.bus_state = "down"
+                log.info("reconnect to %s failed: %s (next in %.1f s)", b.channel, exc, min(2 * delay, b.reconnect_max))
+                delay = min(2 * delay, b.reconnect_max)
+                continue
+            self.reconnects += 1
+            gap = time.time() - (self.down_since or time.time())
+            log.warning("bus %s back after %.1f s (reconnect %d)", b.channel, gap, self.reconnects)
+            self.down_since = None
+            return
+
+    def _probe_up(self) -> bool:
+        """SocketCAN: the interface's operstate; other interfaces: True."""
+        if self.config.bus.interface != "socketcan":
+            return True
+        try:
+            flags = int(Path(f"/sys/class/net/{self.config.bus.channel}/flags").read_text(), 16)
+        except (OSError, ValueError):
+            return True
+        return bool(flags & 0x1)            # IFF_UP
+
+    def _readable(self) -> None:
+        bus = self.bus
+        try:
+            for _ in range(256):            # drain, but let the loop breathe under a flood
+                msg = bus.recv(0.0)
+                if msg is None:
+                    return
+                self._on_message(msg)
+        except (can.CanError, OSError) as exc:
+            self._bus_lost(exc)
+
+    def _on_message(self, msg: can.Message) -> None:
+        self.received += 1
+        if msg.is_error_frame:
+            self.bus_errors += 1
+            return
+        if self.recorder is not None:
+            self.recorder.write(msg)
+        self._send(self.pipeline.process(msg))
+
+    def _send(self, frames: list[can.Message]) -> None:
+        if not frames:
+            return
+        bus = self.bus
+        if bus is None or self.bus_state != "up":
+            self.send_errors += len(frames)
+            return
+        for m in frames:
+            try:
+                bus.send(m, timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self.send_errors += 1
+                code = getattr(exc, "error_code", None) or getattr(exc, "errno", None)
+                if code in (errno.ENETDOWN, errno.ENODEV, errno.ENXIO):
+                    self._bus_lost(exc)
+                    return
+        if self.config.bus.kernel_filters and self._filters_for != self.pipeline.address:
+            self._filters_for = self.pipeline.address
+            try:
+                bus.set_filters(kernel_filters(self.config, self.pipeline.address))
+            except (can.CanError, OSError) as exc:
+                log.warning("cannot update CAN filters: %s", exc)
+
+    # ---- status
+    def status_text(self) -> str:
+        bus = self.config.bus.channel
+        s = f"bus {bus} {self.bus_state}"
+        if self.reconnects:
+            s += f" (reconnects {self.reconnects})"
+        if self.down_since is not None:
+            s += f", down for {time.time() - self.down_since:.0f} s"
+        return f"{s}; {self.pipeline.summary()}"
+
+    async def _ticker(self) -> None:
+        wd = watchdog_interval(self.env) if self.config.service.watchdog else None
+        next_wd = 0.0
+        next_status = 0.0
+        while not self._stop.is_set():
+            now = time.time()
+            self._send(self.pipeline.tick(now))
+            mono = time.monotonic()
+            if wd is not None and mono >= next_wd:
+                sd_notify("WATCHDOG=1", self.env)
+                next_wd = mono + wd
+            if mono >= next_status:
+                sd_notify(f"STATUS={self.status_text()}", self.env)
+                next_status = mono + self.config.service.status_interval
+                if self.recorder is not None:
+                    self.recorder.flush()
+            try:
+                await asyncio.wait_for(self._stop.wait(), TICK)
+            except asyncio.TimeoutError:
+                pass
+
+    def reload(self) -> None:
+        """SIGHUP: re-read the guidance line (from a re-read configuration file)."""
+        try:
+            if self.config_path is not None:
+                from canav.service.config import load_config
+                fresh = load_config(self.config_path)
+                self.pipeline.config.guidance = fresh.guidance
+                self.pipeline.config.base_dir = fresh.base_dir
+            name = self.pipeline.reload_line()
+            log.info("SIGHUP: guidance line reloaded: %s", name)
+        except (ConfigError, OSError, ValueError) as exc:
+            log.error("SIGHUP: reload failed, keeping the current line: %s", exc)
+
+    def stop(self) -> None:
+        if self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+
+    async def run(self) -> int:
+        self._loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        if self.install_signals:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._loop.add_signal_handler(sig, self._stop.set)
+            self._loop.add_signal_handler(signal.SIGHUP, self.reload)
+        rec = self.config.recording
+        if rec.enabled:
+            self.recorder = RotatingCandump(rec.path, rec.max_bytes, rec.backups, self.config.bus.channel)
+        try:
+            self._open_bus()
+        except (can.CanError, OSError, ValueError) as exc:
+            log.error("cannot open %s %s: %s", self.config.bus.interface, self.config.bus.channel, exc)
+            self.bus_state = "down"
+            self.down_since = time.time()
+            self._reconnect_task = self._loop.create_task(self._reconnect())
+        sock = self.config.guidance.control_socket
+        if sock:
+            from canav.guidance.control import ControlServer
+            self.control = ControlServer(self.pipeline.guidance, sock)
+            try:
+                await self.control.start()
+            except OSError as exc:
+                log.error("guidance control socket %s: %s", sock, exc)
+                self.control = None
+        self._send(self.pipeline.start(time.time()))
+        sd_notify("READY=1\nSTATUS=" + self.status_text(), self.env)
+        log.info("canav running: %s", self.status_text())
+        ticker = self._loop.create_task(self._ticker())
+        await self._stop.wait()
+        sd_notify("STOPPING=1", self.env)
+        log.info("stopping: %s", self.status_text())
+        ticker.cancel()
+        if self._reconnect_task is not None:
+            self._reconnect_task.cancel()
+        await asyncio.gather(ticker, *( [self._reconnect_task] if self._reconnect_task else []),
+                             return_exceptions=True)
+        if self.control is not None:
+            await self.control.close()
+        self._close_bus()
+        if self.recorder is not None:
+            self.recorder.close()
+        if self.install_signals:
+            for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+                self._loop.remove_signal_handler(sig)
+        return 0
+
+
+def main_run(config_path: str | Path) -> int:
+    from canav.service.config import load_config
+    try:
+        config = load_config(config_path)
+    except ConfigError as exc:
+        setup_logging("info")
+        log.error("configuration %s: %s", config_path, exc)
+        return 2
+    setup_logging(config.service.log_level)
+    return asyncio.run(Daemon(config, config_path).run())

@@ -1,0 +1,134 @@
+"""The one pipeline end to end against simulator truth, and its fault handling."""
+
+import math
+
+import can
+import numpy as np
+import pytest
+
+from canav.bus import j1939 as J
+from canav.bus.dbc import default_index
+from canav.nav.earth import geodetic_difference_ned
+from canav.nav.solution import NavFlag, NavState
+from canav.service.pipeline import FixTimeMapper, Pipeline
+from canav.service.replay import run_frames
+
+IDX = default_index()
+
+
+def decode(out, pgn):
+    c = IDX.codec(pgn)
+    return [(m.timestamp, c.decode(m.data, si=True)) for m in out if J.pgn_of(m.arbitration_id) == pgn]
+
+
+def horizontal_errors(run, positions, t0):
+    err = []
+    for t, d in positions:
+        if d["Latitude"] is None:
+            continue
+        tr = run.truth.at(t - t0)
+        e = geodetic_difference_ned(d["Latitude"], d["Longitude"], 0.0, float(tr.lat), float(tr.lon), 0.0)
+        err.append(math.hypot(e[0], e[1]))
+    return np.array(err)
+
+
+def test_end_to_end_position_against_truth(short_run, short_frames, run_config):
+    pipe = Pipeline(run_config())
+    out = list(run_frames(pipe, short_frames))
+    pos = decode(out, J.PGN_POSITION_RAPID)
+    err = horizontal_errors(short_run, pos, 1.7e9)
+    # driving starts after 20 s: a valid position for most of the 40 s after heading init
+    assert len(err) > 150
+    assert np.percentile(err, 95) < 0.05          # RTK-grade: 5 cm (navigation issue threshold)
+    heading = decode(out, J.PGN_VESSEL_HEADING)
+    herr = [abs((d["Heading"] - float(short_run.truth.at(t - 1.7e9).yaw) + math.pi) % (2 * math.pi) - math.pi)
+            for t, d in heading if d["Heading"] is not None]
+    assert len(herr) > 150 and np.degrees(np.percentile(herr, 95)) < 0.5
+    assert sum(pipe.stats.decode_errors.values()) == 0
+
+
+def test_claim_before_anything_else_and_rates(short_frames, run_config):
+    pipe = Pipeline(run_config(outputs={"rates": {"position_rapid": 5.0, "attitude": 1.0}}))
+    out = list(run_frames(pipe, short_frames[:4000]))
+    first = out[:2]
+    assert [J.pgn_of(m.arbitration_id) for m in first] == [J.PGN_REQUEST, J.PGN_ADDRESS_CLAIMED]
+    t_claim = first[1].timestamp
+    others = [m for m in out[2:] if J.pgn_of(m.arbitration_id) not in (J.PGN_ADDRESS_CLAIMED, J.PGN_REQUEST)]
+    assert others and min(m.timestamp for m in others) >= t_claim + 0.25
+    assert all(J.source_of(m.arbitration_id) == 0x90 for m in others)
+    t = np.array([m.timestamp for m in others if J.pgn_of(m.arbitration_id) == J.PGN_POSITION_RAPID])
+    # scheduled on sensor time: 5 Hz from 10 Hz IMU epochs
+    assert np.median(np.diff(t)) == pytest.approx(0.2, abs=0.01)
+    ta = np.array([m.timestamp for m in others if J.pgn_of(m.arbitration_id) == J.PGN_ATTITUDE])
+    assert np.median(np.diff(ta)) == pytest.approx(1.0, abs=0.01)
+
+
+def test_sensor_silence_flagged_within_bound_and_recovers(short_frames, run_config):
+    cfg = run_config()
+    pipe = Pipeline(cfg)
+    t0 = 1.7e9
+    gap = (t0 + 40.0, t0 + 45.0)
+    frames = [m for m in short_frames if not gap[0] <= m.timestamp < gap[1]]
+    states = []
+    for m in run_frames(pipe, frames):
+        if J.pgn_of(m.arbitration_id) == J.PGN_CANAV_STATUS:
+            d = IDX.codec(J.PGN_CANAV_STATUS).decode(m.data, si=True)
+            states.append((m.timestamp, d["NavState"], d["FaultBits"]))
+    silent = [s for s in states if s[2] & int(NavFlag.IMU_SILENT)]
+    assert silent, "silence not flagged"
+    assert silent[0][0] - gap[0] <= cfg.silence.imu + 1.0 + 0.1     # within the limit + one status period
+    assert all(s[1] == int(NavState.INVALID) for s in silent)
+    after = [s for s in states if s[0] > gap[1] + 2.0]
+    assert after and all(not s[2] & int(NavFlag.IMU_SILENT) for s in after)
+    assert pipe.stats.silence_events == 1
+    assert pipe.last_solution.valid
+
+
+def test_malformed_frames_are_counted_and_skipped(short_frames, run_config):
+    pipe = Pipeline(run_config())
+    bad = [
+        can.Message(timestamp=0, arbitration_id=J.make_id(J.PGN_ARI, 0x80, 3), data=b"\x01\x02", is_extended_id=True),
+        can.Message(timestamp=0, arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False),
+        can.Message(timestamp=0, arbitration_id=J.make_id(J.PGN_WHEEL_SPEED, 0xF0, 3), data=b"\x00",
+                    is_extended_id=True),
+    ]
+    frames = []
+    for i, m in enumerate(short_frames[:3000]):
+        frames.append(m)
+        if i % 10 == 0:
+            b = bad[(i // 10) % 3]
+            frames.append(can.Message(timestamp=m.timestamp, arbitration_id=b.arbitration_id, data=b.data,
+                                      is_extended_id=b.is_extended_id))
+    out = list(run_frames(pipe, frames))
+    errs = pipe.stats.decode_errors
+    assert errs["short_frame"] == 200 and errs["bad_frame"] == 100
+    assert decode(out, J.PGN_POSITION_RAPID)
+
+
+def test_time_jump_backwards_keeps_outputs_going(short_frames, run_config):
+    pipe = Pipeline(run_config())
+    cut = 4500
+    jumped = short_frames[:cut] + [can.Message(timestamp=m.timestamp - 3600.0, arbitration_id=m.arbitration_id,
+                                               data=m.data, is_extended_id=True) for m in short_frames[cut:]]
+    out = list(run_frames(pipe, jumped))
+    t_jump = short_frames[cut].timestamp - 3600.0
+    later = [t for t, d in decode(out, J.PGN_POSITION_RAPID) if t > t_jump + 1.0]
+    assert pipe.stats.time_jumps == 1
+    assert len(later) > 20            # the rate schedule restarted on the new clock
+
+
+def test_fix_time_mapper_running_minimum():
+    m = FixTimeMapper(window=100.0, floor=0.02, max_latency=1.0)
+    offset = 1000.0                   # receive clock = UTC + 1000 s
+    lat = [0.05, 0.03, 0.08, 0.03, 0.06]
+    got = []
+    for i, l in enumerate(lat):
+        tof = 50000.0 + i
+        t_rx = 86400.0 * 20000 + tof + offset + l
+        got.append(t_rx - m.t_meas(t_rx, tof, 20000))
+    # latency relative to the smallest one seen so far, plus the floor
+    assert got == pytest.approx([0.02, 0.02, 0.07, 0.02, 0.05])
+    # a clock step forward restarts the estimate
+    t_rx = 86400.0 * 20000 + 50010.0 + offset + 30.0
+    assert t_rx - m.t_meas(t_rx, 50010.0, 20000) == pytest.approx(0.02)
+    assert m.restarts == 1
