@@ -8,7 +8,7 @@ These classes carry no behaviour; they are the contract between layers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 
 import numpy as np

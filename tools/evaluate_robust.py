@@ -51,7 +51,7 @@ from canav.eval.evaluate import EvalOptions, compare, nav_config_for, parse_seed
 from canav.nav import earth
 from canav.nav.navigator import Navigator
 from canav.nav.solution import NavFlag, NavState
-from canav.samples import FixMethod, GnssFix, GnssVelocity, ImuSample, SpeedSample
+from canav.samples import FixMethod, GnssFix
 from canav.sim.scenario import scenario, simulate
 
 DEG = 180.0 / math.pi
@@ -128,16 +128,8 @@ def navigate(run, samples=None, **nav_overrides) -> NavRun:
     configured as an operator would (measured lever arms, canav's defaults)."""
     cfg = nav_config_for(run, **nav_overrides)
     nav = Navigator(cfg)
-    sols = []
-    for s in (run.samples if samples is None else samples):
-        if isinstance(s, ImuSample):
-            sols.append(nav.imu(s))
-        elif isinstance(s, GnssFix):
-            nav.gnss(s)
-        elif isinstance(s, SpeedSample):
-            nav.speed(s)
-        elif isinstance(s, GnssVelocity):
-            nav.velocity(s)
+    sols = [sol for sol in map(nav.feed, run.samples if samples is None else samples)
+            if sol is not None]
     track = track_from_solutions(run, sols, cfg, list(nav.innovations))
     return NavRun(run, sols, track, compare(run, track, EvalOptions()), dict(nav.stats))
 

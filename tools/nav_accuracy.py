@@ -22,7 +22,6 @@ import numpy as np
 from canav.nav import earth
 from canav.nav.config import NavConfig
 from canav.nav.navigator import Navigator, point_position
-from canav.samples import GnssFix, ImuSample, SpeedSample
 from canav.sim.scenario import scenario, simulate
 
 DEG = 180.0 / math.pi
@@ -35,14 +34,7 @@ def run_one(name: str, seed: int, nhc: bool, rate: float | None, converge: float
     sc = scenario(name, **kw)
     run = simulate(sc)
     nav = Navigator(NavConfig.from_control_point_levers(sc.imu_lever, sc.antenna_lever, nhc=nhc))
-    sols = []
-    for s in run.samples:
-        if isinstance(s, ImuSample):
-            sols.append(nav.imu(s))
-        elif isinstance(s, GnssFix):
-            nav.gnss(s)
-        elif isinstance(s, SpeedSample):
-            nav.speed(s)
+    sols = [sol for sol in map(nav.feed, run.samples) if sol is not None]
     valid = [s for s in sols if s.valid]
     ts = np.array([s.t for s in valid])
     T = run.truth.at(ts)

@@ -36,7 +36,6 @@ from canav.nav import earth
 from canav.nav.config import NavConfig
 from canav.nav.navigator import Navigator
 from canav.nav.solution import NavState
-from canav.samples import GnssFix, GnssVelocity, ImuSample, SpeedSample
 from canav.sim.scenario import SimRun, scenario, simulate
 
 DEG = 180.0 / math.pi
@@ -116,16 +115,7 @@ def run_navigator(run: SimRun, nav_cfg: NavConfig | None = None) -> NavTrack:
     order, then each solution to canav's guidance on the field's line."""
     nav_cfg = nav_cfg or nav_config_for(run)
     nav = Navigator(nav_cfg)
-    sols = []
-    for s in run.samples:
-        if isinstance(s, ImuSample):
-            sols.append(nav.imu(s))
-        elif isinstance(s, GnssFix):
-            nav.gnss(s)
-        elif isinstance(s, SpeedSample):
-            nav.speed(s)
-        elif isinstance(s, GnssVelocity):
-            nav.velocity(s)
+    sols = [sol for sol in map(nav.feed, run.samples) if sol is not None]
     return track_from_solutions(run, sols, nav_cfg, list(nav.innovations))
 
 

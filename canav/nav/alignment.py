@@ -317,33 +317,49 @@ class StationaryDetector:
 
 
 class _Moments:
-    """Running sums of vectors for mean and sample std."""
+    """Running sums of 3-vectors for mean and sample std (Python floats: the
+    same operations as on numpy arrays, without their per-call cost)."""
+
+    __slots__ = ("n", "s", "ss", "t0", "t1")
 
     def __init__(self) -> None:
         self.n = 0
-        self.s = np.zeros(3)
-        self.ss = np.zeros(3)
+        self.s = [0.0, 0.0, 0.0]
+        self.ss = [0.0, 0.0, 0.0]
         self.t0 = math.nan
         self.t1 = math.nan
 
-    def add(self, t: float, x: np.ndarray) -> None:
+    def add(self, t: float, x) -> None:
         if self.n == 0:
             self.t0 = t
         self.t1 = t
         self.n += 1
-        self.s += x
-        self.ss += x * x
+        x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])
+        s, ss = self.s, self.ss
+        s[0] += x0
+        s[1] += x1
+        s[2] += x2
+        ss[0] += x0 * x0
+        ss[1] += x1 * x1
+        ss[2] += x2 * x2
+
+    def mean_floats(self) -> list[float]:
+        n = self.n
+        return [v / n for v in self.s]
+
+    def std_floats(self) -> list[float]:
+        n = self.n
+        if n < 2:
+            return [0.0, 0.0, 0.0]
+        return [math.sqrt(max((q - v * v / n) / (n - 1), 0.0)) for v, q in zip(self.s, self.ss)]
 
     @property
     def mean(self) -> np.ndarray:
-        return self.s / self.n
+        return np.array(self.mean_floats())
 
     @property
     def std(self) -> np.ndarray:
-        if self.n < 2:
-            return np.zeros(3)
-        var = (self.ss - self.s * self.s / self.n) / (self.n - 1)
-        return np.sqrt(np.maximum(var, 0.0))
+        return np.array(self.std_floats())
 
     @property
     def duration(self) -> float:
@@ -471,13 +487,16 @@ class Aligner:
         cfg = self.cfg
         if self._gyr_all.n >= 2:
             n = self._gyr_all.n
-            sd = np.maximum(self._gyr_all.std, cfg.gyro_noise_std)
-            self.gyro_bias = self._gyr_all.mean.copy()               # eq. 6
+            gn = cfg.gyro_noise_std
+            sd = [v if v >= gn else gn for v in self._gyr_all.std_floats()]
+            self.gyro_bias = self._gyr_all.mean                      # eq. 6
             self._earth_rate_removed = False
             # standard error of the mean, the bias variation, and the Earth rate
             # (<= 7.3e-5 rad/s; in the mean until remove_earth_rate knows its
             # direction in the body)
-            self.gyro_bias_std = np.sqrt(sd**2 / n + cfg.gyro_bias_stability_std**2 + OMEGA_IE**2 / 3.0)
+            c = cfg.gyro_bias_stability_std**2
+            e = OMEGA_IE**2 / 3.0
+            self.gyro_bias_std = np.array([math.sqrt(v * v / n + c + e) for v in sd])
             self.gyro_bias_samples = n
         new_period = self._period != self._level_period
         if new_period and self.levelled and self.level_source == "stationary" \
@@ -486,8 +505,13 @@ class Aligner:
         if self._acc.n >= cfg.min_level_samples and self._acc.duration >= cfg.min_level_time - 1e-9:
             f = self._acc.mean
             roll, pitch = level_from_specific_force(f)               # eq. 3-4
-            se = np.maximum(self._acc.std, cfg.accel_noise_std) / math.sqrt(self._acc.n)
-            s_tot = np.sqrt(se**2 + cfg.accel_bias_std**2)
+            an = cfg.accel_noise_std
+            sq = math.sqrt(self._acc.n)
+            b2 = cfg.accel_bias_std**2
+            s_tot = []
+            for v in self._acc.std_floats():
+                se = (v if v >= an else an) / sq                     # standard error of the mean
+                s_tot.append(math.sqrt(se * se + b2))
             self.roll_std, self.pitch_std = level_std(f, s_tot)
             self.roll, self.pitch = roll, pitch
             self.levelled = True

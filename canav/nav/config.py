@@ -107,6 +107,14 @@ class NavConfig:
     held_rate_white: float = 0.1 * _DEG  # rad/sqrt(s), plus a white part (vibration)
     held_accel_rw: float = 0.5        # m/s^2/sqrt(s), the same for the specific force
     held_accel_white: float = 0.1     # m/s/sqrt(s)
+    # IMU silence while GNSS continues: carry the attitude over it with the last
+    # rates when the silence is short and the heading stays certain enough
+    silence_bridge_max: float = 10.0          # s, a longer silence restarts the INS
+    silence_max_yaw_std: float = 20.0 * _DEG  # rad, heading sigma after the bridge beyond which: restart
+    silence_rate_rw: float = 3.0 * _DEG       # rad/s/sqrt(s), yaw-rate change over a silence (turn entry/exit)
+    silence_course_min_speed: float = 0.5     # m/s, the GNSS course is a heading source above this
+    silence_course_std_scale: float = 3.0     # the 12-state course sigma is optimistic in slow turns (x2-3)
+    silence_tilt_rate: float = 0.5 * _DEG     # rad/s, roll/pitch change per s of silence (terrain), 1 sigma
 
     # --- measurement noise ---
     nhc_sigma_lat: float = 0.03     # m/s, lateral velocity of the rear axle

@@ -159,6 +159,7 @@ class GnssDynamicFilter:
         self.height_known = False
         self.flags = GnssFilterFlag.NONE
         self.fading_factor = 1.0
+        self._lazy = None                 # the diagnostics below as floats, until read
         self.fading_terms = np.zeros(0)   # s(i) of eq. 32 at the last update
         self.innovation = np.zeros(0)     # nu_k (eq. 19)
         self.innovation_cov = np.zeros((0, 0))  # H P_k/k-1 H^T + R with the faded P
@@ -172,6 +173,40 @@ class GnssDynamicFilter:
         self._q_axes = m
         self._eps1 = float(chi2.ppf(self.cfg.fading_confidence, 1))
         self._model_cache = None
+        self._float_cache = None
+        self._q_axes_f = tuple(float(v) for v in m)
+
+    # ------------------------------------------------ diagnostics of the last update
+    def _materialise(self) -> None:
+        lazy = self._lazy
+        if lazy is not None:
+            self._lazy = None
+            s_i, nu, sd, a_d, b_d = lazy
+            self._fading_terms = np.array(s_i)
+            self._innovation = np.array(nu)
+            self._innovation_cov = np.diag(sd)
+            self._A = np.diag(a_d)
+            self._B = np.diag(b_d)
+
+    def _diag_property(name: str, doc: str):  # noqa: N805 (class-body helper)
+        key = "_" + name
+
+        def get(self):
+            self._materialise()
+            return getattr(self, key)
+
+        def put(self, value):
+            self._materialise()
+            setattr(self, key, value)
+
+        return property(get, put, doc=doc)
+
+    fading_terms = _diag_property("fading_terms", "s(i) of eq. 32 at the last update")
+    innovation = _diag_property("innovation", "nu_k (eq. 19) of the last update")
+    innovation_cov = _diag_property("innovation_cov", "H P_k/k-1 H^T + R with the faded P (eq. 27)")
+    A = _diag_property("A", "A_k of eq. 25 at the last update")
+    B = _diag_property("B", "B_k of eq. 26 at the last update")
+    del _diag_property
 
     # ---------------------------------------------------------------- model
     def transition(self, dt: float) -> np.ndarray:
@@ -250,17 +285,18 @@ class GnssDynamicFilter:
             self.flags |= GnssFilterFlag.NO_HEIGHT
         if not (r_full[0, 1] or r_full[0, 2] or r_full[1, 2]) and not self.P[_CROSS_AXIS].any():
             # no cross-axis terms: three independent 4-state chains (same values)
-            s, s_i, nu, S, A, B, nis = self._update_axes(dt, z_full, r_full, len(idx))
+            s, nis, lazy = self._update_axes(dt, z_full, r_full, len(idx))
+            self._lazy = lazy
         else:
             s, s_i, nu, S, A, B, nis = self._update_full(dt, z_full, r_full, idx)
+            self.fading_terms = s_i
+            self.innovation = nu
+            self.innovation_cov = S
+            self.A, self.B = A, B
         self.t = t
         self.fading_factor = s
-        self.fading_terms = s_i
         if s > 1.0:
             self.flags |= GnssFilterFlag.FADING
-        self.innovation = nu
-        self.innovation_cov = S
-        self.A, self.B = A, B
         self.nis = nis
         self.nis_dof = len(idx)
         self.n_updates += 1
@@ -268,54 +304,120 @@ class GnssDynamicFilter:
         self._recentre()
 
     def _model(self, dt: float) -> tuple:
-        """(dt, Phi 4x4, Q 4x4 for q = 1, per-axis Q (3, 4, 4)), cached for the last dt."""
+        """(dt, Phi 4x4, Q 4x4 for q = 1), cached for the last dt (12-state form)."""
         c = self._model_cache
         if c is None or c[0] != dt:
-            q1 = process_noise_1d(dt, 1.0)
-            c = (dt, transition_1d(dt), q1, q1[None, :, :] * self._q_axes[:, None, None])
+            c = (dt, transition_1d(dt), process_noise_1d(dt, 1.0))
             self._model_cache = c
         return c
 
+    def _model_floats(self, dt: float) -> tuple:
+        """Phi's entries (t, t^2/2, t^3/6) and each axis' Q as 4x4 nested tuples,
+        the same arithmetic as transition_1d and process_noise_1d (q scaled last);
+        cached for the last dt."""
+        c = self._float_cache
+        if c is not None and c[0] == dt:
+            return c[1]
+        t = dt
+        t2, t3, t4, t5, t6, t7 = t**2, t**3, t**4, t**5, t**6, t**7
+        u00, u01, u02, u03 = t7 / 252.0, t6 / 72.0, t5 / 30.0, t4 / 24.0
+        u11, u12, u13, u22, u23 = t5 / 20.0, t4 / 8.0, t3 / 6.0, t3 / 3.0, t2 / 2.0
+        qs = []
+        done = {}
+        for qa in self._q_axes_f:
+            q = done.get(qa)
+            if q is None:
+                a00, a01, a02, a03 = u00 * qa, u01 * qa, u02 * qa, u03 * qa
+                a11, a12, a13, a22, a23, a33 = u11 * qa, u12 * qa, u13 * qa, u22 * qa, u23 * qa, t * qa
+                q = done[qa] = ((a00, a01, a02, a03), (a01, a11, a12, a13), (a02, a12, a22, a23),
+                                (a03, a13, a23, a33))
+            qs.append(q)
+        out = ((t, t * t / 2.0, t**3 / 6.0), qs)
+        self._float_cache = (dt, out)
+        return out
+
     def _update_axes(self, dt: float, z_full: np.ndarray, r_full: np.ndarray, m: int) -> tuple:
         """Predict and update with P block diagonal per axis and R diagonal: the
-        equations of _update_full on each axis' (p, v, a, k) chain; the first m
-        axes are measured."""
+        equations of _update_full on each axis' (p, v, a, k) chain (the first m
+        axes measured), in Python floats (a 4x4 numpy product costs more than
+        its arithmetic); the zero and unit entries of Phi and I - K H are skipped."""
         cfg = self.cfg
-        _, phi, _, qa = self._model(dt)
-        x_pred = self.x[_AXIS_IDX] @ phi.T                     # eq. 12, (3, 4)
-        ppp = phi @ self.P[_AXIS_R, _AXIS_C] @ phi.T           # Phi P Phi^T, (3, 4, 4)
+        (f01, f02, f03), qs = self._model_floats(dt)
+        f12, f13, f23 = f01, f02, f01
+        pas = self.P[_AXIS_R, _AXIS_C].tolist()
+        xs = self.x[_AXIS_IDX].tolist()
+        xp, pp = [], []
+        for j in range(3):
+            (p00, p01, p02, p03), (p10, p11, p12, p13), (p20, p21, p22, p23), (p30, p31, p32, p33) = pas[j]
+            x0, x1, x2, x3 = xs[j]
+            # eq. 12: x = Phi x;  Phi P Phi^T (Phi upper triangular, unit diagonal)
+            xp.append((x0 + f01 * x1 + f02 * x2 + f03 * x3, x1 + f12 * x2 + f13 * x3, x2 + f23 * x3, x3))
+            M = ((p00 + f01 * p10 + f02 * p20 + f03 * p30, p01 + f01 * p11 + f02 * p21 + f03 * p31,
+                  p02 + f01 * p12 + f02 * p22 + f03 * p32, p03 + f01 * p13 + f02 * p23 + f03 * p33),
+                 (p10 + f12 * p20 + f13 * p30, p11 + f12 * p21 + f13 * p31,
+                  p12 + f12 * p22 + f13 * p32, p13 + f12 * p23 + f13 * p33),
+                 (p20 + f23 * p30, p21 + f23 * p31, p22 + f23 * p32, p23 + f23 * p33),
+                 (p30, p31, p32, p33))
+            pp.append([(m0 + m1 * f01 + m2 * f02 + m3 * f03, m1 + m2 * f12 + m3 * f13, m2 + m3 * f23, m3)
+                       for m0, m1, m2, m3 in M])
         rd = [float(r_full[j, j]) for j in range(m)]
-        nu = [float(z_full[j]) - float(x_pred[j, 0]) for j in range(m)]   # eq. 19
-        a_d = [float(ppp[j, 0, 0]) for j in range(m)]          # eq. 25 (diagonal)
-        b_d = [float(qa[j, 0, 0]) + rd[j] for j in range(m)]   # eq. 26 (diagonal)
+        nu = [float(z_full[j]) - xp[j][0] for j in range(m)]   # eq. 19
+        a_d = [pp[j][0][0] for j in range(m)]                 # eq. 25 (diagonal)
+        b_d = [qs[j][0][0] + rd[j] for j in range(m)]         # eq. 26 (diagonal)
         if cfg.adaptive:
             eps = self._eps1
             s_i = [nu[j] * nu[j] / (a_d[j] * eps) - b_d[j] / a_d[j] if a_d[j] > 0.0 else -math.inf
-                   for j in range(m)]                          # eq. 32
-            s = min(max(1.0, max(s_i)), cfg.fading_max)        # eq. 33
+                   for j in range(m)]                         # eq. 32
+            s = min(max(1.0, max(s_i)), cfg.fading_max)       # eq. 33
         else:
             s, s_i = 1.0, [0.0] * m
-        p_pred = s * ppp + qa                                  # eq. 20 (eq. 13 when s = 1)
-        sd = [float(p_pred[j, 0, 0]) + rd[j] for j in range(m)]   # eq. 27: J_k = s A_k + B_k
-        K = np.zeros((3, 4))
-        rk = np.zeros((3, 4))
-        for j in range(m):
-            K[j] = p_pred[j, 0, :] / sd[j]                     # eq. 14
-            rk[j] = K[j] * rd[j]
-        x_new = x_pred + K * np.array(nu + [0.0] * (3 - m))[:, None]   # eq. 15
-        ikh = _EYE4 - K[:, :, None] * _EYE4[0][None, None, :]
-        # eq. 16 in Joseph form (same value, keeps P symmetric positive definite)
-        pa = ikh @ p_pred @ ikh.transpose(0, 2, 1) + rk[:, :, None] * K[:, None, :]
-        P = np.zeros((12, 12))
-        P[_AXIS_R, _AXIS_C] = pa
-        self.P = 0.5 * (P + P.T)
-        x = np.empty(12)
-        x[_AXIS_IDX] = x_new
-        self.x = x
+        out_p, out_x, sd = [], [], []
+        for j in range(3):
+            p = [(s * u0 + v0, s * u1 + v1, s * u2 + v2, s * u3 + v3)             # eq. 20
+                 for (u0, u1, u2, u3), (v0, v1, v2, v3) in zip(pp[j], qs[j])]
+            if j >= m:
+                out_p.append(p)
+                out_x.append(xp[j])
+                continue
+            r = rd[j]
+            sj = p[0][0] + r                                  # eq. 27: J_k = s A_k + B_k
+            sd.append(sj)
+            K = [p[0][i] / sj for i in range(4)]              # eq. 14
+            xj, nj = xp[j], nu[j]
+            out_x.append((xj[0] + K[0] * nj, xj[1] + K[1] * nj, xj[2] + K[2] * nj, xj[3] + K[3] * nj))  # eq. 15
+            # eq. 16 in Joseph form: (I - K H) P (I - K H)^T + K R K^T, H = e0^T
+            i00 = 1.0 - K[0]
+            k0, k1, k2, k3 = K
+            q0 = p[0]
+            L = [[i00 * q0[0], i00 * q0[1], i00 * q0[2], i00 * q0[3]]]
+            for a in (1, 2, 3):
+                ka, pa_ = K[a], p[a]
+                L.append([pa_[0] - ka * q0[0], pa_[1] - ka * q0[1], pa_[2] - ka * q0[2], pa_[3] - ka * q0[3]])
+            rows = []
+            for a in range(4):
+                la0, la1, la2, la3 = L[a]
+                rka = K[a] * r
+                rows.append([la0 * i00 + rka * k0, la1 - la0 * k1 + rka * k1,
+                             la2 - la0 * k2 + rka * k2, la3 - la0 * k3 + rka * k3])
+            out_p.append(rows)
+        # back to the 12-state order, symmetrised as 0.5 (P + P^T); cross-axis terms stay 0
+        flat = []
+        zero12 = [0.0] * 12
+        for i in range(4):
+            for j in range(3):
+                N = out_p[j]
+                row = zero12[:]
+                row[j] = 0.5 * (N[i][0] + N[0][i])
+                row[3 + j] = 0.5 * (N[i][1] + N[1][i])
+                row[6 + j] = 0.5 * (N[i][2] + N[2][i])
+                row[9 + j] = 0.5 * (N[i][3] + N[3][i])
+                flat += row
+        self.P = np.array(flat).reshape(12, 12)
+        self.x = np.array([out_x[j][i] for i in range(4) for j in range(3)])
         nis = 0.0
         for j in range(m):
-            nis += nu[j] * (nu[j] / sd[j])                     # eq. 22-23
-        return (s, np.array(s_i), np.array(nu), np.diag(sd), np.diag(a_d), np.diag(b_d), nis)
+            nis += nu[j] * (nu[j] / sd[j])                    # eq. 22-23
+        return s, nis, (s_i, nu, sd, a_d, b_d)
 
     def _update_full(self, dt: float, z_full: np.ndarray, r_full: np.ndarray, idx: np.ndarray) -> tuple:
         """Predict and update in the full 12-state form (any P and R)."""
@@ -324,7 +426,7 @@ class GnssDynamicFilter:
         r = r_full[np.ix_(idx, idx)]
         H = np.zeros((len(idx), 12))                    # eq. 11: H = [I 0 0 0]
         H[np.arange(len(idx)), idx] = 1.0
-        _, phi1, q1, _ = self._model(dt)
+        _, phi1, q1 = self._model(dt)
         phi = _expand(phi1, np.ones(3))
         q = _expand(q1, self._q_axes)
         x_pred = phi @ self.x                           # eq. 12
@@ -490,21 +592,29 @@ class GnssDynamicFilter:
         l = np.asarray(lever_arm_body, dtype=float).reshape(3)
         if nonslip_from_imu is not None:
             l = l - np.asarray(nonslip_from_imu, dtype=float).reshape(3)
-        c_h = attitude.euler_to_dcm(roll, pitch, 0.0)
+        lx, ly, lz = float(l[0]), float(l[1]), float(l[2])
+        # C_h = euler_to_dcm(roll, pitch, 0): rows (cp, sr sp, cr sp), (0, cr, -sr), (-sp, sr cp, cr cp)
+        sr, cr = math.sin(roll), math.cos(roll)
+        sp, cp = math.sin(pitch), math.cos(pitch)
+        h20, h21, h22 = -sp, sr * cp, cr * cp
         w = np.asarray(yaw_rate, dtype=float)
-        # m = C_h (w x l) = -C_h [l x] w; its lateral component m_y moves the course
-        dm_dw = -(c_h @ attitude.skew(l))[1]
+        # m = C_h (w x l) = -C_h [l x] w; its lateral component m_y moves the course:
+        # d m_y / d w = -(row 1 of C_h [l x])
+        d0, d1, d2 = -(cr * lz + sr * ly), sr * lx, cr * lx
         if w.ndim == 0:
-            w_b = c_h.T @ np.array([0.0, 0.0, float(w)])
+            wz_ = float(w)
+            wx, wy, wz = h20 * wz_, h21 * wz_, h22 * wz_      # w_b = C_h^T (0, 0, psi_dot)
             # d m_y / d psi_dot, with w_b = C_h^T (0, 0, psi_dot)
-            g_rate = abs(float(dm_dw @ c_h.T[:, 2]))
+            g_rate = abs(d0 * h20 + d1 * h21 + d2 * h22)
         else:
-            w_b = w.reshape(3)
-            g_rate = float(np.linalg.norm(dm_dw))     # yaw_rate_std per body axis
-        m = c_h @ np.cross(w_b, l)
+            w = w.reshape(3)
+            wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+            g_rate = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)   # yaw_rate_std per body axis
+        # m_y = row 1 of C_h times w_b x l
+        m_y = cr * (wz * lx - wx * lz) - sr * (wx * ly - wy * lx)
         if v == 0.0 or not math.isfinite(v):
             return attitude.wrap_2pi(chi), math.inf
-        u = m[1] / v
+        u = m_y / v
         if abs(u) >= 1.0:
             return attitude.wrap_2pi(chi), math.inf
         root = math.sqrt(1.0 - u * u)
@@ -514,10 +624,14 @@ class GnssDynamicFilter:
         else:
             psi = chi - delta
         # sigma: psi = chi - asin(m_y / V); chi, V from (v_N, v_E), m_y from the rate
-        jchi = np.array([-ve, vn]) / (v * v)
-        jv = np.array([vn, ve]) / v
+        v2 = v * v
         ddelta_dv = -u / (v * root)
         sgn = -1.0 if direction < 0 else 1.0
-        j = jchi - sgn * ddelta_dv * jv
-        var = float(j @ self.P[3:5, 3:5] @ j) + (g_rate / (v * root) * yaw_rate_std) ** 2
+        k = sgn * ddelta_dv
+        j0 = -ve / v2 - k * (vn / v)
+        j1 = vn / v2 - k * (ve / v)
+        P = self.P
+        p33, p34, p43, p44 = float(P[3, 3]), float(P[3, 4]), float(P[4, 3]), float(P[4, 4])
+        var = (j0 * p33 + j1 * p43) * j0 + (j0 * p34 + j1 * p44) * j1 \
+            + (g_rate / (v * root) * yaw_rate_std) ** 2
         return attitude.wrap_2pi(psi), math.sqrt(max(var, 0.0))

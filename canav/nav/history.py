@@ -30,10 +30,11 @@ def _qmul(p, q):
 
 
 def _qnorm(q):
-    n = math.sqrt(sum(x * x for x in q))
-    if q[0] < 0:
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0:
         n = -n
-    return tuple(x / n for x in q)
+    return (w / n, x / n, y / n, z / n)
 
 
 class StateHistory:
@@ -83,13 +84,15 @@ class StateHistory:
     def _corrected(self, i: int) -> tuple:
         s = self._s[i]
         lin0, q0 = self._c[i]
-        lin = [s[k] + self._tot_lin[k] - lin0[k] for k in range(6)]
+        tl = self._tot_lin
+        lin = (s[0] + tl[0] - lin0[0], s[1] + tl[1] - lin0[1], s[2] + tl[2] - lin0[2],
+               s[3] + tl[3] - lin0[3], s[4] + tl[4] - lin0[4], s[5] + tl[5] - lin0[5])
         if q0 == self._tot_q:
             q = s[6:10]
         else:
             inv = (q0[0], -q0[1], -q0[2], -q0[3])
             q = _qnorm(_qmul(_qmul(self._tot_q, inv), s[6:10]))
-        return tuple(lin) + tuple(q)
+        return lin + tuple(q)
 
     def at(self, t: float) -> tuple | None:
         """State at time t by linear interpolation (quaternion: normalised lerp),
@@ -105,8 +108,10 @@ class StateHistory:
         t0, t1 = ts[i - 1], ts[i]
         a = (t - t0) / (t1 - t0)
         s0, s1 = self._corrected(i - 1), self._corrected(i)
-        out = [s0[k] + a * (s1[k] - s0[k]) for k in range(6)]
-        q0, q1 = s0[6:10], s1[6:10]
-        sign = 1.0 if sum(x * y for x, y in zip(q0, q1)) >= 0 else -1.0
-        q = _qnorm(tuple(q0[k] + a * (sign * q1[k] - q0[k]) for k in range(4)))
-        return tuple(out) + q
+        out = tuple(s0[k] + a * (s1[k] - s0[k]) for k in range(6))
+        w0, x0, y0, z0 = s0[6:10]
+        w1, x1, y1, z1 = s1[6:10]
+        sign = 1.0 if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -1.0
+        q = _qnorm((w0 + a * (sign * w1 - w0), x0 + a * (sign * x1 - x0),
+                    y0 + a * (sign * y1 - y0), z0 + a * (sign * z1 - z0)))
+        return out + q

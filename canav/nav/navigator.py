@@ -124,7 +124,7 @@ class Navigator:
         self.stats = {k: 0 for k in ("imu", "imu_bad", "imu_skipped", "time_jumps", "gnss", "gnss_used",
                                      "gnss_rejected", "gnss_stale", "shifts", "attitude_used", "nhc_used",
                                      "nhc_rejected", "speed_used", "speed_rejected", "zupt", "cov_repairs",
-                                     "gnss_duplicate")}
+                                     "gnss_duplicate", "imu_bridged")}
         self.innovations: list = []
         self.last_position_nis = math.nan
         # sensor corrections (running estimates)
@@ -148,8 +148,7 @@ class Navigator:
         self._last_good = None          # (w corrected, f corrected)
         self._bad_time = 0.0            # s of consecutive unusable IMU data
         self._bad_dt_acc = 0.0          # unusable dt in the current covariance interval
-        self._held_g = [0.0, 0.0]       # (held time before, after) of the gyro in this interval
-        self._held_a = [0.0, 0.0]       # the same for the accelerometer
+        self._held_var = [0.0, 0.0]     # attitude, velocity variance of held values in this interval
         self._held_g_run = 0.0          # s the gyro output has been held (consecutive)
         self._held_a_run = 0.0
         self._w_c = (0.0, 0.0, 0.0)
@@ -176,6 +175,19 @@ class Navigator:
         self._last_sol: NavSolution | None = None
         self._cache = None
         self._markov_decay_tau = c.imu.gyro_markov_tau
+
+    def feed(self, s) -> NavSolution | None:
+        """Hand one sample to the method for its type (samples in time order).
+        Returns the solution for an IMU sample, None for every other sample."""
+        if isinstance(s, ImuSample):
+            return self.imu(s)
+        if isinstance(s, GnssFix):
+            self.gnss(s)
+        elif isinstance(s, SpeedSample):
+            self.speed(s)
+        elif isinstance(s, GnssVelocity):
+            self.velocity(s)
+        return None
 
     # ================================================================ IMU
     def imu(self, s: ImuSample) -> NavSolution:
@@ -204,11 +216,16 @@ class Navigator:
             elif dt > c.time_jump_limit:
                 if self.ins is not None and self._fixes_in_gap >= 3:
                     # GNSS went on while the IMU was silent: not a clock jump.
-                    # The INS cannot bridge seconds without IMU data: restart it
-                    # (keeping the sensor corrections) and take the heading from GNSS again
-                    self._restart_ins()
                     flags |= _NF_FILTER_RESET | _NF_IMU_DEGRADED
-                    dt = None
+                    if self._bridge_silence(t, dt, s.gyro):
+                        # short: position and velocity from the 12-state filter, the
+                        # attitude carried over the silence by the last rates
+                        dt = self.dt_nom
+                    else:
+                        # too long to carry the heading: restart the INS (keeping the
+                        # sensor corrections) and take the heading from GNSS again
+                        self._restart_ins()
+                        dt = None
                 else:
                     self._rebase(t, forward=True, gap=dt)
                     dt = self.dt_nom
@@ -298,8 +315,8 @@ class Navigator:
                 f = (ax - self.ba[0], ay - self.ba[1], az - self.ba[2])
             self._bad_time += dt
             self._bad_dt_acc += dt
-            self._hold(self._held_g, "_held_g_run", g_held, dt)
-            self._hold(self._held_a, "_held_a_run", a_held, dt)
+            self._hold(0, "_held_g_run", g_held, dt, c.held_rate_rw, c.held_rate_white)
+            self._hold(1, "_held_a_run", a_held, dt, c.held_accel_rw, c.held_accel_white)
             self.ins.reset_history()
         if usable:
             self._last_good = (w, f)
@@ -349,18 +366,17 @@ class Navigator:
 
         return self._solution(t, flags)
 
-    def _hold(self, acc: list, run_name: str, held: bool, dt: float) -> None:
-        """Book-keeping of a held sensor half: acc = [consecutive held time at the
-        start of its first held sample in this covariance interval, at the end of
-        its last]; a usable half ends the run."""
-        run = getattr(self, run_name)
+    def _hold(self, k: int, run_name: str, held: bool, dt: float, q_rw: float, q_white: float) -> None:
+        """Variance added by one held sample of a sensor half (k = 0 gyro -> attitude,
+        1 accelerometer -> velocity): with the held time running from T0 to T1 = T0 + dt,
+        q_rw^2 (T1^3 - T0^3) / 3 + q_white^2 dt; a usable half ends the run."""
         if not held:
             setattr(self, run_name, 0.0)
             return
-        if acc[1] <= acc[0]:
-            acc[0] = run
-        setattr(self, run_name, run + dt)
-        acc[1] = run + dt
+        t0 = getattr(self, run_name)
+        t1 = t0 + dt
+        setattr(self, run_name, t1)
+        self._held_var[k] += q_rw * q_rw * (t1 ** 3 - t0 ** 3) / 3.0 + q_white * q_white * dt
 
     def _correct_gyro(self, gx: float, gy: float, gz: float) -> tuple:
         """Corrected rate: (w_meas - bias) / (1 + s), minus the yaw rate's misalignment share."""
@@ -610,9 +626,98 @@ class Navigator:
             return True
         return False
 
+    def _bridge_silence(self, t: float, gap: float, gyro_now) -> bool:
+        """The IMU was silent for `gap` s while GNSS fixes went on (the 12-state
+        filter followed them). Keep the INS if the heading after the silence is
+        known well enough: position and velocity from the 12-state filter (antenna,
+        lever arm removed), roll and pitch kept, the heading from (a) the last rates
+        carried over the silence (constant-rate model, error variance
+        q T^3 / 3 with q = silence_rate_rw^2, a turn's yaw acceleration) and (b) the
+        lever-arm corrected GNSS course with the returning sample's yaw rate, fused
+        by their variances; the navigation-state covariance is re-set, the sensor
+        states are kept. Returns False (restart needed) otherwise."""
+        c = self.cfg
+        gf = self.gnss_filter
+        ins, kf = self.ins, self.kf
+        t0 = t - self.dt_nom                      # the state is set here; the sample integrates to t
+        if not gf.initialised or abs(t0 - gf.t) > 1.0 or gap > c.silence_bridge_max:
+            return False
+        P = kf.P
+        r, p, y = ins.euler()
+        w = self._w_c
+        sr, cr_ = math.sin(r), math.cos(r)
+        cp = max(math.cos(p), 1e-3)
+        # (a) Euler-angle rate of the held body rate (Earth rate neglected over seconds)
+        y_a = y + (sr * w[1] + cr_ * w[2]) / cp * gap
+        var_a = float(P[2, 2]) + c.silence_rate_rw ** 2 * gap ** 3 / 3.0
+        # (b) the course, with the rate of the sample that ends the silence
+        try:
+            w_now = np.array(self._correct_gyro(float(gyro_now[0]), float(gyro_now[1]), float(gyro_now[2])))
+        except (TypeError, IndexError, ValueError):
+            w_now = np.array([math.nan] * 3)
+        if not np.all(np.isfinite(w_now)) or float(np.sum(np.abs(w_now))) >= _GYRO_MAX:
+            w_now = np.array(w, dtype=float)
+        var_b = math.inf
+        y_b = y_a
+        if gf.speed >= c.silence_course_min_speed:
+            direction = self._direction_hint(t0)
+            psi, psi_std = gf.course_to_heading(w_now, self.l_ant, r, p, yaw_rate_std=0.5 * _DEG,
+                                                nonslip_from_imu=self.l_ctl,
+                                                direction=-1 if direction < 0 else 1)
+            if math.isfinite(psi_std):
+                y_b = y_a + attitude.wrap_pi(psi - y_a)
+                var_b = (c.silence_course_std_scale * max(psi_std, c.heading_sigma_floor)) ** 2
+        var_y = 1.0 / (1.0 / var_a + 1.0 / var_b)
+        y_new = attitude.wrap_pi(var_y * (y_a / var_a + (y_b / var_b if math.isfinite(var_b) else 0.0)))
+        yaw_std = math.sqrt(var_y)
+        if yaw_std > c.silence_max_yaw_std:
+            return False
+        w = tuple(float(x) for x in w_now)
+        tilt_var = c.silence_tilt_rate ** 2 * gap ** 2
+        cbn = attitude.euler_to_dcm(r, p, y_new)
+        dtg = t0 - gf.t
+        v_ant = gf.velocity_at(t0)
+        lat_a, lon_a, h_a = gf.position
+        lat_a, lon_a, h_a = earth.offset_geodetic(lat_a, lon_a, h_a, gf.velocity_ned * dtg)
+        w_arr = np.array(w, dtype=float)
+        v_imu = v_ant - cbn @ _cross(w_arr, self.l_ant)
+        lat, lon, h = earth.offset_geodetic(lat_a, lon_a, h_a, -(cbn @ self.l_ant))
+        ins.set_state(lat=lat, lon=lon, h=h, vel_ned=v_imu, q_bn=attitude.euler_to_quat(r, p, y_new))
+        ins.reset_history()
+        ins.take_accumulated()
+        # covariance of the navigation states: new, independent of the sensor states
+        p_phi = np.diag([float(P[0, 0]) + tilt_var, float(P[1, 1]) + tilt_var, yaw_std ** 2])
+        nav = slice(0, 9)
+        P[nav, :] = 0.0
+        P[:, nav] = 0.0
+        P[PHI, PHI] = p_phi
+        vstd = np.sqrt(np.maximum(np.diag(gf.velocity_cov), 0.0))
+        lever_v = float(np.linalg.norm(_cross(w_arr, self.l_ant)))
+        P[DV, DV] = np.diag((vstd + 0.05 + lever_v) ** 2 + (math.hypot(v_imu[0], v_imu[1]) * yaw_std) ** 2)
+        # r_imu = r_ant(GNSS) - C l: dr = e_ant - [(C l) x] phi
+        a = attitude.skew(cbn @ self.l_ant)
+        P[DR, DR] = np.asarray(gf.position_cov_ned, dtype=float) + a @ p_phi @ a.T + np.eye(3) * 0.01 ** 2
+        P[DR, PHI] = -a @ p_phi
+        P[PHI, DR] = P[DR, PHI].T
+        kf.check(full=True)
+        self.history.clear()
+        self.history.append(t0, ins.snapshot())
+        self._pending.clear()
+        self.rate_est.reset()
+        self.detector.reset()
+        self._stationary = False
+        self._reject_count = 0
+        self._att_next_t = -math.inf
+        self._nhc_next_t = -math.inf
+        self._cache = None
+        self.stats["imu_bridged"] += 1
+        return True
+
     def _restart_ins(self) -> None:
         self._kept_corrections = (list(self.bg), list(self.bm), list(self.ba), list(self.sg),
                                   list(self.mg), self.k_odo)
+        self._held_var[:] = [0.0, 0.0]
+        self._bad_dt_acc = 0.0
         self.ins = None
         self.kf = None
         self.history.clear()
@@ -657,17 +762,12 @@ class Navigator:
             # random walk of the rate (acceleration), so the attitude error of the
             # held gyro has variance q (T1^3 - T0^3) / 3 over the held time T0..T1
             # (docs/derivations/ins-filter.md, "Degraded input")
-            c = self.cfg
-            g0, g1 = self._held_g
-            if g1 > g0:
-                kf.inflate(PHI, math.sqrt(c.held_rate_rw ** 2 * (g1 ** 3 - g0 ** 3) / 3.0
-                                          + c.held_rate_white ** 2 * (g1 - g0)))
-            a0, a1 = self._held_a
-            if a1 > a0:
-                kf.inflate(DV, math.sqrt(c.held_accel_rw ** 2 * (a1 ** 3 - a0 ** 3) / 3.0
-                                         + c.held_accel_white ** 2 * (a1 - a0)))
-            self._held_g[:] = [0.0, 0.0]
-            self._held_a[:] = [0.0, 0.0]
+            vg, va = self._held_var
+            if vg > 0.0:
+                kf.inflate(PHI, math.sqrt(vg))
+            if va > 0.0:
+                kf.inflate(DV, math.sqrt(va))
+            self._held_var[:] = [0.0, 0.0]
             self._bad_dt_acc = 0.0
         if not ok:
             self.stats["cov_repairs"] += 1

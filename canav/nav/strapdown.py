@@ -41,7 +41,8 @@ class Strapdown:
 
     __slots__ = ("lat", "lon", "h", "vn", "ve", "vd", "q0", "q1", "q2", "q3",
                  "coning_sculling", "gap_limit", "_prev", "_g", "_g_lat", "_g_h",
-                 "_rm", "_rn", "acc_dt", "acc_fn", "acc_w", "last_fn", "t_steps")
+                 "_rm", "_rn", "acc_dt", "_af0", "_af1", "_af2", "_aw0", "_aw1", "_aw2",
+                 "last_fn", "t_steps")
 
     def __init__(self, lat: float, lon: float, h: float, vel_ned, q_bn,
                  coning_sculling: bool = True, gap_limit: float = 0.5):
@@ -62,8 +63,8 @@ class Strapdown:
         self._refresh_earth()
         # accumulators for the error-state filter's transition over several samples
         self.acc_dt = 0.0
-        self.acc_fn = [0.0, 0.0, 0.0]   # sum of f^n dt
-        self.acc_w = [0.0, 0.0, 0.0]    # sum of w_ib^b dt (corrected)
+        self._af0 = self._af1 = self._af2 = 0.0   # sum of f^n dt
+        self._aw0 = self._aw1 = self._aw2 = 0.0   # sum of w_ib^b dt (corrected)
         self.last_fn = (0.0, 0.0, 0.0)
         self.t_steps = 0
 
@@ -73,6 +74,16 @@ class Strapdown:
             self._g = earth.gravity(self.lat, self.h)
             self._rm, self._rn = earth.radii(self.lat)
             self._g_lat, self._g_h = self.lat, self.h
+
+    @property
+    def acc_fn(self) -> list[float]:
+        """Sum of f^n dt since the last take_accumulated."""
+        return [self._af0, self._af1, self._af2]
+
+    @property
+    def acc_w(self) -> list[float]:
+        """Sum of the corrected w_ib^b dt since the last take_accumulated."""
+        return [self._aw0, self._aw1, self._aw2]
 
     @property
     def gravity(self) -> float:
@@ -139,8 +150,9 @@ class Strapdown:
         rx = 0.5 * (ay * uz - az * uy)
         ry = 0.5 * (az * ux - ax * uz)
         rz = 0.5 * (ax * uy - ay * ux)
-        if self.coning_sculling and self._prev is not None:
-            (px, py, pz), (pu, pv, pw) = self._prev
+        prev = self._prev
+        if prev is not None and self.coning_sculling:
+            px, py, pz, pu, pv, pw = prev
             # sculling (dtheta_prev x dv + dv_prev x dtheta) / 12
             rx += ((py * uz - pz * uy) + (pv * az - pw * ay)) / 12.0
             ry += ((pz * ux - px * uz) + (pw * ax - pu * az)) / 12.0
@@ -151,7 +163,7 @@ class Strapdown:
             cz = (px * ay - py * ax) / 12.0
         else:
             cx = cy = cz = 0.0
-        self._prev = ((ax, ay, az), (ux, uy, uz))
+        self._prev = (ax, ay, az, ux, uy, uz)
         ux += rx
         uy += ry
         uz += rz
@@ -222,21 +234,20 @@ class Strapdown:
         self.q0, self.q1, self.q2, self.q3 = w2 * nrm, x2 * nrm, y2 * nrm, z2q * nrm
 
         # --- position, trapezoidal ---
-        self.lat = lat + 0.5 * (vn + vn1) * dt / rmh
+        self.lat = lat1 = lat + 0.5 * (vn + vn1) * dt / rmh
         self.lon = self.lon + 0.5 * (ve + ve1) * dt / (rnh * cl)
-        self.h = h - 0.5 * (vd + vd1) * dt
+        self.h = h1 = h - 0.5 * (vd + vd1) * dt
         self.vn, self.ve, self.vd = vn1, ve1, vd1
-        self._refresh_earth()
+        if not (abs(lat1 - self._g_lat) <= 1e-7 and abs(h1 - self._g_h) <= 0.5):
+            self._refresh_earth()
 
         # accumulators for the filter (f^n dt, w dt)
-        acc = self.acc_fn
-        acc[0] += dn
-        acc[1] += de
-        acc[2] += dd
-        aw = self.acc_w
-        aw[0] += wx * dt
-        aw[1] += wy * dt
-        aw[2] += wz * dt
+        self._af0 += dn
+        self._af1 += de
+        self._af2 += dd
+        self._aw0 += wx * dt
+        self._aw1 += wy * dt
+        self._aw2 += wz * dt
         self.acc_dt += dt
         self.last_fn = (fx, fy, fz)
         self.t_steps += 1
@@ -246,14 +257,14 @@ class Strapdown:
         """(sum dt, mean f^n, mean w_ib^b) since the last call; resets the sums."""
         dt = self.acc_dt
         if dt > 0:
-            fn = np.array(self.acc_fn) / dt
-            w = np.array(self.acc_w) / dt
+            fn = np.array([self._af0 / dt, self._af1 / dt, self._af2 / dt])
+            w = np.array([self._aw0 / dt, self._aw1 / dt, self._aw2 / dt])
         else:
             fn = np.zeros(3)
             w = np.zeros(3)
         self.acc_dt = 0.0
-        self.acc_fn = [0.0, 0.0, 0.0]
-        self.acc_w = [0.0, 0.0, 0.0]
+        self._af0 = self._af1 = self._af2 = 0.0
+        self._aw0 = self._aw1 = self._aw2 = 0.0
         return dt, fn, w
 
     # -------------------------------------------------------------- feedback

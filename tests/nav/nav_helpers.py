@@ -12,7 +12,6 @@ import numpy as np
 from canav.nav import earth
 from canav.nav.config import NavConfig
 from canav.nav.navigator import Navigator, point_position
-from canav.samples import GnssFix, GnssVelocity, ImuSample, SpeedSample
 from canav.sim.scenario import scenario, simulate
 
 
@@ -30,17 +29,7 @@ def nav_config(run, **kw) -> NavConfig:
 
 def feed(nav: Navigator, samples) -> list:
     """Feed samples in order; return the solutions of the IMU samples."""
-    sols = []
-    for s in samples:
-        if isinstance(s, ImuSample):
-            sols.append(nav.imu(s))
-        elif isinstance(s, GnssFix):
-            nav.gnss(s)
-        elif isinstance(s, SpeedSample):
-            nav.speed(s)
-        elif isinstance(s, GnssVelocity):
-            nav.velocity(s)
-    return sols
+    return [sol for sol in map(nav.feed, samples) if sol is not None]
 
 
 def run_nav(run, samples=None, **cfg):

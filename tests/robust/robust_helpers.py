@@ -18,7 +18,7 @@ from canav.nav import earth
 from canav.nav.config import NavConfig
 from canav.nav.navigator import Navigator
 from canav.nav.solution import NavSolution, NavState
-from canav.samples import GnssFix, GnssVelocity, ImuSample, SpeedSample
+from canav.samples import ImuSample
 from canav.sim.scenario import scenario, simulate
 
 # every numeric field of a NavSolution
@@ -83,24 +83,19 @@ def run_checked(run, samples=None, check_every: int = 1, **cfg) -> Checked:
     sols, problems = [], []
     k = 0
     for s in (run.samples if samples is None else samples):
-        if isinstance(s, ImuSample):
-            sol = nav.imu(s)
-            sols.append(sol)
-            if sol.state in (NavState.NAVIGATING, NavState.COASTING):
-                bad = non_finite_fields(sol)
-                if bad:
-                    problems.append((sol.t, "non-finite " + ",".join(bad)))
-            k += 1
-            if k % check_every == 0:
-                p = covariance_problem(nav)
-                if p:
-                    problems.append((sol.t, p))
-        elif isinstance(s, GnssFix):
-            nav.gnss(s)
-        elif isinstance(s, SpeedSample):
-            nav.speed(s)
-        elif isinstance(s, GnssVelocity):
-            nav.velocity(s)
+        sol = nav.feed(s)
+        if sol is None:
+            continue
+        sols.append(sol)
+        if sol.state in (NavState.NAVIGATING, NavState.COASTING):
+            bad = non_finite_fields(sol)
+            if bad:
+                problems.append((sol.t, "non-finite " + ",".join(bad)))
+        k += 1
+        if k % check_every == 0:
+            p = covariance_problem(nav)
+            if p:
+                problems.append((sol.t, p))
     p = covariance_problem(nav)
     if p:
         problems.append((math.nan, p))

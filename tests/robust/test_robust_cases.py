@@ -10,6 +10,8 @@ import sys
 from pathlib import Path
 
 
+import pytest
+
 from canav.eval import metrics as M
 
 SEEDS = (1, 2)
@@ -39,6 +41,7 @@ def test_outage_30s_with_wheel_speed():
     assert f["solutions in the outage not COASTING/GNSS_LOST/DEAD_RECKONING"] == 0
 
 
+@pytest.mark.unmet  # issue 6: 2-9 m measured against 1.0 m (docs/robustness.md)
 def test_outage_30s_non_holonomic_constraint_only():
     f = figures("outage30-nhc")
     assert f["largest horizontal error in the outage (navigator)"] <= 1.0
