@@ -532,3 +532,41 @@ def test_course_to_heading_sigma_against_monte_carlo(direction):
         f.x[3:6] = v
         yaws.append(attitude.wrap_pi(f.course_to_heading(psi_dot, lever, roll, pitch, direction=direction)[0] - psi))
     assert sd == pytest.approx(float(np.std(yaws)), rel=0.06)
+
+
+def test_per_axis_update_equals_the_12_state_form(monkeypatch):
+    """The per-axis fast path of GnssDynamicFilter.update (three 4-state chains)
+    gives the 12-state update's result on random block-diagonal states."""
+    import copy
+
+    import canav.nav.gnss_filter as G
+    from canav.samples import FixMethod, GnssFix
+
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for trial in range(100):
+        f = G.GnssDynamicFilter()
+        f.update(GnssFix(t=0.0, lat=0.9, lon=0.2, height=100.0, method=FixMethod.RTK_FIXED),
+                 np.array([0.02, 0.02, 0.04]))
+        pa = rng.normal(size=(3, 4, 4))
+        pa = pa @ pa.transpose(0, 2, 1) * rng.uniform(0.001, 2)
+        P = np.zeros((12, 12))
+        P[G._AXIS_R, G._AXIS_C] = pa
+        f.P = P
+        f.x = rng.normal(size=12)
+        g = copy.deepcopy(f)
+        dt = rng.uniform(0.01, 1.0)
+        h = None if trial % 5 == 0 else 100.0 + rng.normal()
+        fix = GnssFix(t=dt, lat=0.9 + rng.normal() * 1e-6, lon=0.2 + rng.normal() * 1e-6, height=h,
+                      method=FixMethod.RTK_FIXED)
+        sig = np.array([0.02, 0.03, 0.05]) * rng.uniform(0.5, 50)
+        f.update(fix, sig)
+        with monkeypatch.context() as m:     # every P looks coupled: the 12-state path
+            m.setattr(G, "_CROSS_AXIS", np.ones((12, 12), dtype=bool))
+            g.update(fix, sig)
+        for a, b in [(f.x, g.x), (f.P, g.P), (f.innovation, g.innovation),
+                     (f.innovation_cov, g.innovation_cov), (f.A, g.A), (f.B, g.B),
+                     (f.fading_terms, g.fading_terms)]:
+            worst = max(worst, float(np.max(np.abs(a - b))) / max(float(np.max(np.abs(b))), 1e-300))
+        worst = max(worst, abs(f.nis - g.nis) / g.nis, abs(f.fading_factor - g.fading_factor) / g.fading_factor)
+    assert worst < 1e-12
