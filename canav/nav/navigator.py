@@ -154,6 +154,10 @@ class Navigator:
         self._w_c = (0.0, 0.0, 0.0)
         self._w_out = (0.0, 0.0, 0.0)
         self.rate_est = RateEstimator(c.rate_window)
+        # corrected rates of the last cov_interval seconds (t, dt, w): the rate used
+        # in lever-arm terms of measurements is their mean over a fixed time, so its
+        # noise does not grow with the IMU rate (one sample at 10 Hz, ten at 100 Hz)
+        self._w_recent: deque = deque()
         self._f_c = (0.0, 0.0, 0.0)
         self._flags_sample = _NF_NONE
         self._flags_event = _NF_NONE   # carried to the next solution
@@ -329,6 +333,10 @@ class Navigator:
             self.rate_est.reset()
             self._w_out = w
         self._w_c, self._f_c = w, f
+        wr = self._w_recent
+        wr.append((t, dt, w))
+        while wr and wr[0][0] - wr[0][1] < t - c.cov_interval - 1e-6:
+            wr.popleft()
 
         # ---- mechanisation
         self.ins.step(w, f, dt)
@@ -377,6 +385,24 @@ class Navigator:
         t1 = t0 + dt
         setattr(self, run_name, t1)
         self._held_var[k] += q_rw * q_rw * (t1 ** 3 - t0 ** 3) / 3.0 + q_white * q_white * dt
+
+    def _mean_rate(self) -> np.ndarray:
+        """Mean corrected body rate over the last cov_interval seconds (the last
+        sample's when the window holds only it): the same averaging time at any IMU
+        rate, so the lever-arm terms of the heading and speed measurements are not
+        noisier at 100 Hz than at 10 Hz."""
+        wr = self._w_recent
+        if len(wr) <= 1:
+            return np.array(self._w_c, dtype=float)
+        s0 = s1 = s2 = tot = 0.0
+        for _, dt, w in wr:
+            s0 += dt * w[0]
+            s1 += dt * w[1]
+            s2 += dt * w[2]
+            tot += dt
+        if tot <= 0.0:
+            return np.array(self._w_c, dtype=float)
+        return np.array([s0 / tot, s1 / tot, s2 / tot])
 
     def _correct_gyro(self, gx: float, gy: float, gz: float) -> tuple:
         """Corrected rate: (w_meas - bias) / (1 + s), minus the yaw rate's misalignment share."""
@@ -704,6 +730,7 @@ class Navigator:
         self.history.append(t0, ins.snapshot())
         self._pending.clear()
         self.rate_est.reset()
+        self._w_recent.clear()
         self.detector.reset()
         self._stationary = False
         self._reject_count = 0
@@ -723,6 +750,7 @@ class Navigator:
         self.history.clear()
         self._pending.clear()
         self.rate_est.reset()
+        self._w_recent.clear()
         self.detector.reset()
         self._stationary = False
         self.aligner.reset_heading()
@@ -940,7 +968,7 @@ class Navigator:
         if direction == 0:
             direction = 1
         w_in = np.array(ins.earth_rate()) + np.array(ins.transport_rate())
-        w_b = np.array(self._w_c) - cbn.T @ w_in
+        w_b = self._mean_rate() - cbn.T @ w_in
         rate = math.sqrt(float(w_b @ w_b))
         psi_ref, psi_std = gf.course_to_heading(w_b, self.l_ant, roll, pitch, yaw_rate_std=0.1 * _DEG,
                                                 nonslip_from_imu=self.l_ctl, direction=direction)
@@ -1024,7 +1052,7 @@ class Navigator:
         self._flush_covariance()
         cbn = ins.dcm()
         v = ins.vel
-        w = np.array(self._w_c)
+        w = self._mean_rate()
         w_eb = w - cbn.T @ np.array(ins.earth_rate())
         vb = cbn.T @ v + _cross(w_eb, self.l_ctl)
         direction = sp.direction if sp.direction in (-1, 1) else (1 if vb[0] >= 0 else -1)
