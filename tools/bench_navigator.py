@@ -23,7 +23,7 @@ import time
 from canav.nav.config import NavConfig
 from canav.nav.navigator import Navigator
 from canav.nav.solution import NavState
-from canav.samples import GnssFix, GnssVelocity, ImuSample, SpeedSample
+from canav.samples import ImuSample
 from canav.sim.scenario import scenario, simulate
 
 # (module, class, method) timed in the breakdown pass; classes may be absent in older trees
@@ -71,12 +71,7 @@ def _feed(nav: Navigator, samples, clock, per_imu: list, per_nav: list, other: l
             if navigating and sol.state in (NavState.NAVIGATING, NavState.COASTING):
                 per_nav.append(dt)
         else:
-            if isinstance(s, GnssFix):
-                nav.gnss(s)
-            elif isinstance(s, SpeedSample):
-                nav.speed(s)
-            elif isinstance(s, GnssVelocity):
-                nav.velocity(s)
+            nav.feed(s)
             other.append((navigating, clock() - c0))
 
 
