@@ -54,8 +54,8 @@ navigation:                   # any field of canav.nav.config.NavConfig (its def
   nhc: true                   # non-holonomic constraint (false = the paper's design)
   coast_limit: 40.0           # s of GNSS coasting before the position is flagged invalid
   imu:                        # nested: ImuNoiseConfig
-    gyro_noise: 0.00087       # rad/s/sqrt(Hz)
-    accel_noise: 0.01         # m/s^2/sqrt(Hz)
+    gyro_noise: 0.000262      # rad/s/sqrt(Hz) (0.015 deg/s/sqrt(Hz)), from the IMU datasheet
+    accel_noise: 0.002        # m/s^2/sqrt(Hz), from the IMU datasheet
   gnss:                       # nested: GnssNoiseConfig
     sigma_by_method:          # horizontal 1-sigma [m] by fix method
       rtk_fixed: 0.01

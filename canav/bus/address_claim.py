@@ -170,7 +170,12 @@ class AddressClaimer:
         if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
             return []
         aid = msg.arbitration_id
-        pgn, sa, dest = J.pgn_of(aid), J.source_of(aid), J.destination_of(aid)
+        sa = aid & 0xFF
+        # J.pgn_of / J.destination_of inlined (this runs for every received frame)
+        if ((aid >> 16) & 0xFF) >= J.PDU2_MIN_PF:
+            pgn, dest = (aid >> 8) & 0x3FFFF, J.GLOBAL_ADDRESS
+        else:
+            pgn, dest = (aid >> 8) & 0x3FF00, (aid >> 8) & 0xFF
         if pgn == J.PGN_ADDRESS_CLAIMED and len(msg.data) >= 8:
             return self._on_claim(int.from_bytes(msg.data[:8], "little"), sa, now)
         if pgn == J.PGN_REQUEST and len(msg.data) >= 3:

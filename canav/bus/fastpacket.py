@@ -183,6 +183,8 @@ class FastPacketAssembler:
 
     def expire(self, now: float) -> int:
         """Drop partial messages that can no longer complete; returns how many."""
+        if not self._partials:
+            return 0
         dead = [k for k, p in self._partials.items() if self._stale(p, now)]
         for k in dead:
             del self._partials[k]

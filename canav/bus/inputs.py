@@ -65,6 +65,13 @@ class InputConfig:
       slots longitudinal, lateral, vertical. Default: x=roll/longitudinal,
       y=pitch/lateral, z=yaw/vertical, all +.
     *_sources: source addresses accepted per sensor (None = any, except our own).
+    lock_sources: for a sensor without an allow-list, the first source that sends
+      a frame of it becomes its only source (the IMU after a frame of the right
+      length; the GNSS receiver, the wheel-speed and the radar PGN each lock on
+      their own); frames
+      of that sensor from any other node are then skipped and counted as foreign
+      (`InputStats.foreign`, `InputStats.locked`), so a second node transmitting
+      as the IMU is reported and never mixed into its stream.
     pair_window: max arrival difference of the ARI and ACCS halves of one epoch [s].
     gnss_rapid: use 129025 Position Rapid Update as fixes: "always", "never", or
       "auto" = only while the source sends no 129029 (none for gnss_full_timeout s).
@@ -90,6 +97,7 @@ class InputConfig:
     fast_packet_frame_gap: float = 0.1
     machine_status: bool = False
     strict: bool = False
+    lock_sources: bool = True
 
     def __post_init__(self) -> None:
         self.gyro_map = parse_axes(self.gyro_axes, GYRO_SLOTS, "gyro_axes")
@@ -146,8 +154,10 @@ class InputStats:
     errors: Counter = field(default_factory=Counter)         # DecodeError kinds
     unknown: Counter = field(default_factory=Counter)        # frames by unknown PGN
     foreign: Counter = field(default_factory=Counter)        # (pgn, source) not allowed
+    foreign_frames: int = 0                                  # their total
     not_available: Counter = field(default_factory=Counter)  # frames without a usable value, by PGN
     own: int = 0                                             # frames carrying our own address
+    locked: dict = field(default_factory=dict)               # sensor -> source it locked onto
     half_epochs: int = 0                                     # IMU epochs with a half missing
     rapid_suppressed: int = 0                                # 129025 not used (auto mode)
     fast_packet: FastPacketStats | None = None
@@ -157,6 +167,7 @@ class InputStats:
             "frames": self.frames, "samples": self.samples, "decoded": dict(self.decoded),
             "errors": dict(self.errors), "unknown": dict(self.unknown),
             "foreign": {f"{p}/0x{s:02X}": n for (p, s), n in self.foreign.items()},
+            "locked": {k: f"0x{v:02X}" for k, v in self.locked.items()},
             "not_available": dict(self.not_available), "own": self.own,
             "half_epochs": self.half_epochs, "rapid_suppressed": self.rapid_suppressed,
         }
@@ -195,6 +206,9 @@ class InputDecoder:
         self._speed_ok = frozenset(cfg.speed_sources) if cfg.speed_sources is not None else None
         self._slope_ok = frozenset(cfg.slope_sources) if cfg.slope_sources is not None else None
         self._steer_ok = frozenset(cfg.steering_sources) if cfg.steering_sources is not None else None
+        speed_ok = self._speed_ok
+        self._ok = {"gnss": self._gnss_ok, "wheel_speed": speed_ok, "ground_speed": speed_ok,
+                    "slope": self._slope_ok, "steering": self._steer_ok}
         self._handlers = {
             J.PGN_ARI: self._on_ari,
             J.PGN_ACCS: self._on_accs,
@@ -258,28 +272,48 @@ class InputDecoder:
         """Half IMU epochs whose partner did not arrive within the window (flagged), and
         expiry of partial fast-packet and transport sessions."""
         out: list[Sample] = []
-        w = self.config.pair_window
-        for sa in [sa for sa, p in self._pending.items() if now - p[1] > w]:
-            out.append(self._half(self._pending.pop(sa), sa))
+        pending = self._pending
+        if pending:
+            w = self.config.pair_window
+            for sa in [sa for sa, p in pending.items() if now - p[1] > w]:
+                out.append(self._half(pending.pop(sa), sa))
         self.fast_packet.expire(now)
         self.bam.expire(now)
-        out.sort(key=lambda s: s.t)
-        self.stats.samples += len(out)
+        if out:
+            out.sort(key=lambda s: s.t)
+            self.stats.samples += len(out)
         return out
 
     # ------------------------------------------------------------------ IMU
-    def _foreign(self, allowed: frozenset | None, pgn: int, sa: int) -> bool:
-        if allowed is not None and sa not in allowed:
+    def _foreign(self, kind: str, pgn: int, sa: int) -> bool:
+        """True (and counted) when `sa` may not send sensor `kind`; locks an
+        unrestricted sensor onto its first source (InputConfig.lock_sources)."""
+        allowed = self._ok[kind]
+        if allowed is None:
+            if self.config.lock_sources:
+                self._ok[kind] = frozenset((sa,))
+                self.stats.locked[kind] = sa
+            return False
+        if sa not in allowed:
             self.stats.foreign[(pgn, sa)] += 1
+            self.stats.foreign_frames += 1
             return True
         return False
+
+    def _lock_imu(self, sa: int) -> None:
+        if self.config.lock_sources:
+            self._imu_ok = frozenset((sa,))
+            self.stats.locked["imu"] = sa
 
     def _on_ari(self, data, sa, t, pgn, aid):
         if self._imu_ok is not None and sa not in self._imu_ok:
             self.stats.foreign[(pgn, sa)] += 1
+            self.stats.foreign_frames += 1
             return []
         if len(data) < 8:
             raise DecodeError("short_frame", f"ARI needs 8 bytes, got {len(data)}", pgn=pgn, source=sa)
+        if self._imu_ok is None:
+            self._lock_imu(sa)
         v = self._ari(data)
         i0, i1, i2 = self._g_ix
         s0, s1, s2 = self._g_sg
@@ -304,9 +338,12 @@ class InputDecoder:
     def _on_accs(self, data, sa, t, pgn, aid):
         if self._imu_ok is not None and sa not in self._imu_ok:
             self.stats.foreign[(pgn, sa)] += 1
+            self.stats.foreign_frames += 1
             return []
         if len(data) < 8:
             raise DecodeError("short_frame", f"ACCS needs 8 bytes, got {len(data)}", pgn=pgn, source=sa)
+        if self._imu_ok is None:
+            self._lock_imu(sa)
         v = self._accs(data)
         i0, i1, i2 = self._a_ix
         s0, s1, s2 = self._a_sg
@@ -350,7 +387,7 @@ class InputDecoder:
         return ImuSample(t, nan3, np.array(vec), _FLAGS[flags | 16], sa, lat or 0.0)       # GYRO_MISSING
 
     def _on_ssi2(self, data, sa, t, pgn, aid):
-        if self._foreign(self._slope_ok, pgn, sa):
+        if self._foreign("slope", pgn, sa):
             return []
         c = self._c_ssi2
         c.check_length(data, sa)
@@ -367,7 +404,7 @@ class InputDecoder:
 
     # ------------------------------------------------------------------ GNSS
     def _on_fast_packet(self, data, sa, t, pgn, aid):
-        if self._foreign(self._gnss_ok, pgn, sa):
+        if self._foreign("gnss", pgn, sa):
             return []
         payload = self.fast_packet.feed(pgn, sa, data, t)
         if payload is None:
@@ -384,7 +421,7 @@ class InputDecoder:
         if h is None:
             self.stats.unknown[inner] += 1
             return []
-        if self._foreign(self._gnss_ok, inner, sa):
+        if self._foreign("gnss", inner, sa):
             return []
         return h(payload, sa, t, inner)
 
@@ -427,7 +464,7 @@ class InputDecoder:
                         tod, int(days) if days is not None else None, sa, t_meas)]
 
     def _on_position_rapid(self, data, sa, t, pgn, aid):
-        if self._foreign(self._gnss_ok, pgn, sa):
+        if self._foreign("gnss", pgn, sa):
             return []
         c = self._c_rapid
         c.check_length(data, sa)
@@ -452,7 +489,7 @@ class InputDecoder:
         return [GnssFix(t, pos[0], pos[1], None, method, sats, hdop, None, None, None, sa, t)]
 
     def _on_cog_sog(self, data, sa, t, pgn, aid):
-        if self._foreign(self._gnss_ok, pgn, sa):
+        if self._foreign("gnss", pgn, sa):
             return []
         c = self._c_cog
         c.check_length(data, sa)
@@ -468,7 +505,7 @@ class InputDecoder:
         return [GnssVelocity(t, cog, sog, sa)]
 
     def _on_dops(self, data, sa, t, pgn, aid):
-        if self._foreign(self._gnss_ok, pgn, sa):
+        if self._foreign("gnss", pgn, sa):
             return []
         c = self._c_dops
         c.check_length(data, sa)
@@ -479,7 +516,7 @@ class InputDecoder:
 
     # ------------------------------------------------------------------ vehicle
     def _on_speed(self, data, sa, t, pgn, aid):
-        if self._foreign(self._speed_ok, pgn, sa):
+        if self._foreign("wheel_speed" if pgn == J.PGN_WHEEL_SPEED else "ground_speed", pgn, sa):
             return []
         c = self._c_speed[pgn]
         c.check_length(data, sa)
@@ -494,7 +531,7 @@ class InputDecoder:
         return [SpeedSample(t, speed, direction, kind, sa)]
 
     def _on_machine_status(self, data, sa, t, pgn, aid):
-        if self._foreign(self._steer_ok, pgn, sa):
+        if self._foreign("steering", pgn, sa):
             return []
         c = self._c_gms
         c.check_length(data, sa)

@@ -43,7 +43,7 @@ class StatusFault(IntFlag):
 
     NONE = 0
     GNSS_SILENT = 1 << 10      # no GNSS frames received for the configured time
-    INPUT_ERRORS = 1 << 11     # received frames are failing to decode
+    INPUT_ERRORS = 1 << 11     # received frames are failing to decode, or come from a second node as one of our sensors
 
 
 def _finite(x: float | None) -> float | None:

@@ -97,6 +97,8 @@ class BamAssembler:
         return None
 
     def expire(self, now: float) -> int:
+        if not self._sessions:
+            return 0
         dead = [sa for sa, s in self._sessions.items() if now - s.t_last > self.t1]
         for sa in dead:
             del self._sessions[sa]

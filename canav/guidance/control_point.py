@@ -43,9 +43,8 @@ def control_point(sol: NavSolution, lever_from_imu: np.ndarray) -> ControlPoint:
     """Terrain-compensated control point and its covariance."""
     nav = _navigator()
     lever = np.asarray(lever_from_imu, dtype=float)
-    lat, lon, h = nav.point_position(sol, lever)
-    cov = np.asarray(nav.point_covariance(sol, lever), dtype=float)
-    return ControlPoint(float(lat), float(lon), float(h), cov)
+    (lat, lon, h), cov = nav.point_position_and_covariance(sol, lever)
+    return ControlPoint(float(lat), float(lon), float(h), np.asarray(cov, dtype=float))
 
 
 def antenna_projection(sol: NavSolution, antenna_from_imu: np.ndarray,

@@ -273,7 +273,7 @@ class Guidance:
             coast = max(coast, sol.gnss_age)
         if coast > cfg.coast_limit or sol.flags & NavFlag.COAST_LIMIT:
             return Disengage.GNSS_LOST
-        yaw_std = float(sol.euler_std[2]) if np.all(np.isfinite(sol.euler_std)) else math.inf
+        yaw_std = float(sol.euler_std[2]) if np.isfinite(sol.euler_std).all() else math.inf
         if not (xte_std <= cfg.max_xte_std) or not (yaw_std <= math.radians(cfg.max_heading_std_deg)):
             return Disengage.NAV_DEGRADED
         m = self.machine

@@ -22,8 +22,12 @@ _DEG = math.pi / 180.0
 class ImuNoiseConfig:
     """Stochastic model of the inertial sensors (the G W term of X' = F X + G W)."""
 
-    gyro_noise: float = 0.05 * _DEG          # angle random walk [rad/s/sqrt(Hz)]
-    accel_noise: float = 0.01                 # velocity random walk [m/s^2/sqrt(Hz)]
+    # White-noise densities of the reference IMU (docs/simulation.md): set them from
+    # your IMU's datasheet or Allan variance. Inflating them "for safety" costs
+    # accuracy where it matters most: a 10 s GNSS outage without wheel speed drifts
+    # 1.5 m at 0.05 deg/s/sqrt(Hz) against 0.9 m at the true 0.015 (docs/nav-ins.md).
+    gyro_noise: float = 0.015 * _DEG         # angle random walk [rad/s/sqrt(Hz)]
+    accel_noise: float = 0.002                # velocity random walk [m/s^2/sqrt(Hz)]
     gyro_bias_rw: float = 0.0002 * _DEG       # random walk of the constant drift eps_b [rad/s/sqrt(s)]
     gyro_markov_std: float = 0.03 * _DEG      # steady-state sigma of the Gauss-Markov error eps_r [rad/s]
     gyro_markov_tau: float = 300.0            # correlation time of eps_r [s]

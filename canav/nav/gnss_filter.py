@@ -109,6 +109,8 @@ _AXIS_C = _AXIS_IDX[:, None, :]
 _CROSS_AXIS = np.ones((12, 12), dtype=bool)
 _CROSS_AXIS[_AXIS_R, _AXIS_C] = False                  # True where two different axes meet
 _EYE4 = np.eye(4)
+# flat 12x12 positions of the per-axis entries, in the order (i, axis j, k): row 3i + j, column 3k + j
+_AXIS_FLAT = np.array([(3 * i + j) * 12 + 3 * k + j for i in range(4) for j in range(3) for k in range(4)])
 
 
 def fading_factor(nu: np.ndarray, a_mat: np.ndarray, b_mat: np.ndarray,
@@ -401,18 +403,15 @@ class GnssDynamicFilter:
                              la2 - la0 * k2 + rka * k2, la3 - la0 * k3 + rka * k3])
             out_p.append(rows)
         # back to the 12-state order, symmetrised as 0.5 (P + P^T); cross-axis terms stay 0
-        flat = []
-        zero12 = [0.0] * 12
+        vals = []
         for i in range(4):
-            for j in range(3):
-                N = out_p[j]
-                row = zero12[:]
-                row[j] = 0.5 * (N[i][0] + N[0][i])
-                row[3 + j] = 0.5 * (N[i][1] + N[1][i])
-                row[6 + j] = 0.5 * (N[i][2] + N[2][i])
-                row[9 + j] = 0.5 * (N[i][3] + N[3][i])
-                flat += row
-        self.P = np.array(flat).reshape(12, 12)
+            for N in out_p:
+                Ni = N[i]
+                vals += (0.5 * (Ni[0] + N[0][i]), 0.5 * (Ni[1] + N[1][i]),
+                         0.5 * (Ni[2] + N[2][i]), 0.5 * (Ni[3] + N[3][i]))
+        P = np.zeros(144)
+        P[_AXIS_FLAT] = vals
+        self.P = P.reshape(12, 12)
         self.x = np.array([out_x[j][i] for i in range(4) for j in range(3)])
         nis = 0.0
         for j in range(m):

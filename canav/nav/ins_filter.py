@@ -18,7 +18,7 @@ The sensor error states are the residual errors of the *corrected* sensor
 output: w_corrected = w_true + eps_b + eps_r + diag(w) s_g + (m_x, m_y, 0) w_z, f_corrected =
 f_true + nabla. The continuous model X' = F X + G W is discretised with
 Phi = I + F dt + (F dt)^2/2 + (F dt)^3/6 (with the Gauss-Markov block's exact
-exp(-dt/tau)) and Q_k = int_0^dt e^(F s) G Q G^T e^(F^T s) ds expanded to third
+exp(-dt/tau)) and Q_k = int_0^dt e^(F s) G Q G^T e^(F^T s) ds expanded to fifth
 order in dt (exact for the position-velocity-attitude chain's leading terms;
 checked against Van Loan's method in the tests). Updates use the Joseph form.
 The derivation of F, G and every H is in docs/derivations/ins-filter.md.
@@ -75,13 +75,75 @@ class StateLayout:
 
 
 _F_CACHE: dict = {}
+_EYES: dict = {}
+
+# numpy.linalg's inv/solve/cholesky call these gufuncs after argument checks that
+# cost more than the factorisation of a 3x3 or 24x24 matrix; calling them directly
+# (with the same error state as numpy.linalg) gives the same values. They are
+# numpy's private module: without it (another numpy) numpy.linalg is used.
+try:
+    from numpy.linalg import _umath_linalg as _la
+    _la.inv, _la.solve1, _la.cholesky_lo  # noqa: B018
+except (ImportError, AttributeError):   # pragma: no cover - depends on the numpy build
+    _la = None
+
+
+def _errstate():
+    return np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore")
+
+
+def _inv(a: np.ndarray) -> np.ndarray:
+    """numpy.linalg.inv of a float64 square matrix (LinAlgError when singular)."""
+    if _la is None:   # pragma: no cover
+        return np.linalg.inv(a)
+    try:
+        with _errstate():
+            return _la.inv(a, signature="d->d")
+    except FloatingPointError:
+        raise np.linalg.LinAlgError("Singular matrix") from None
+
+
+def _solve1(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """numpy.linalg.solve(a, b) for a float64 matrix and vector."""
+    if _la is None:   # pragma: no cover
+        return np.linalg.solve(a, b)
+    try:
+        with _errstate():
+            return _la.solve1(a, b, signature="dd->d")
+    except FloatingPointError:
+        raise np.linalg.LinAlgError("Singular matrix") from None
+
+
+def _is_pos_def(a: np.ndarray) -> bool:
+    """Whether numpy.linalg.cholesky(a) succeeds."""
+    try:
+        if _la is None:   # pragma: no cover
+            np.linalg.cholesky(a)
+            return True
+        with _errstate():
+            _la.cholesky_lo(a, signature="d->d")
+        return True
+    except (FloatingPointError, np.linalg.LinAlgError):
+        return False
+
+
+def _eye(n: int) -> np.ndarray:
+    e = _EYES.get(n)
+    if e is None:
+        e = _EYES[n] = np.eye(n)
+        e.setflags(write=False)
+    return e
 
 
 def _f_template(layout: StateLayout, tau_markov: float):
     """Constant part of F and the (row, col) indices of the variable entries."""
+    last = _F_CACHE.get("last")
+    if last is not None and last[0] is layout and last[1] == tau_markov:
+        return last[2]          # the same layout object as the last call (hashing it costs ~2 us)
     key = (layout, tau_markov)
     hit = _F_CACHE.get(key)
     if hit is not None:
+        _F_CACHE["last"] = (layout, tau_markov, hit)
         return hit
     n = layout.n
     F0 = np.zeros((n, n))
@@ -105,6 +167,7 @@ def _f_template(layout: StateLayout, tau_markov: float):
     rows = np.array([a for a, _ in idx])
     cols = np.array([b for _, b in idx])
     _F_CACHE[key] = (F0, rows, cols)
+    _F_CACHE["last"] = (layout, tau_markov, _F_CACHE[key])
     return _F_CACHE[key]
 
 
@@ -141,7 +204,7 @@ def error_dynamics(layout: StateLayout, c_bn: np.ndarray, f_n: np.ndarray, w_b: 
     en_D = (ve / rnh**2, -vn / rmh**2, -ve * tl / rnh**2)     # d w_en / d dD
     C = np.asarray(c_bn, dtype=float)
     c = C.ravel().tolist()
-    fx, fy, fz = (float(x) for x in f_n)
+    fx, fy, fz = float(f_n[0]), float(f_n[1]), float(f_n[2])
     vals = []
     # phi-phi = -[w_in x]
     vals += [0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0]
@@ -152,7 +215,7 @@ def error_dynamics(layout: StateLayout, c_bn: np.ndarray, f_n: np.ndarray, w_b: 
     vals += negc                                                # phi-eps_b
     vals += negc                                                # phi-eps_r
     if layout.gyro_scale:
-        w0, w1, w2 = (float(x) for x in w_b)
+        w0, w1, w2 = float(w_b[0]), float(w_b[1]), float(w_b[2])
         vals += [-c[0] * w0, -c[1] * w1, -c[2] * w2, -c[3] * w0, -c[4] * w1, -c[5] * w2,
                  -c[6] * w0, -c[7] * w1, -c[8] * w2]
         vals += [-c[0] * w2, -c[1] * w2, -c[3] * w2, -c[4] * w2, -c[6] * w2, -c[7] * w2]
@@ -203,21 +266,30 @@ def noise_density(layout: StateLayout, imu: ImuNoiseConfig, gnss_bias_std: float
 
 def discretise(F: np.ndarray, qc_diag: np.ndarray, dt: float, tau_markov: float) -> tuple[np.ndarray, np.ndarray]:
     """Phi = I + A + A^2/2 + A^3/6 with A = F dt (GM block exact), and Q_k by the
-    third-order expansion of the Van Loan integral (docs)."""
+    fifth-order expansion of the Van Loan integral (docs)."""
     n = F.shape[0]
     A = F * dt
-    eye = np.eye(n)
+    eye = _eye(n)
     Phi = eye + A @ (eye + 0.5 * A @ (eye + A / 3.0))
     e = math.exp(-dt / tau_markov)
-    for i in range(12, 15):
-        Phi[i, i] = e
-    # Q_k = int_0^dt e^(F s) Qc e^(F^T s) ds to third order in dt:
-    # Qc dt + (F Qc + Qc F^T) dt^2/2 + (F^2 Qc + 2 F Qc F^T + Qc F^T^2) dt^3/6
+    Phi[12, 12] = Phi[13, 13] = Phi[14, 14] = e
+    # Q_k = int_0^dt e^(F s) Qc e^(F^T s) ds = sum_m dt^(m+1)/(m+1)! sum_j C(m,j) F^j Qc F^T^(m-j),
+    # to m = 4 (fifth order in dt): the position rows are reached by the attitude
+    # noise only through F^2 (phi -> dv -> dr), so their g^2 N_g^2 terms are
+    # dt^4/8 (velocity-position) and dt^5/20 (position-position), 0.4 % and
+    # 0.25 % of those entries at 10 Hz with a 0.015 deg/s/sqrt(Hz) gyro
     B = F * qc_diag                     # F Qc
-    FB = F @ B
-    BFt = B @ F.T
-    Qd = (B + B.T) * (0.5 * dt * dt) + (FB + FB.T + 2.0 * BFt) * (dt ** 3 / 6.0)
-    Qd[np.diag_indices(n)] += qc_diag * dt
+    FB = F @ B                          # F^2 Qc
+    BFt = B @ F.T                       # F Qc F^T
+    FFB = F @ FB                        # F^3 Qc
+    FBFt = FB @ F.T                     # F^2 Qc F^T
+    F4B = F @ FFB                       # F^4 Qc
+    F3BFt = FFB @ F.T                   # F^3 Qc F^T
+    F2BF2t = FBFt @ F.T                 # F^2 Qc F^T^2
+    Qd = ((B + B.T) * (0.5 * dt * dt) + (FB + FB.T + 2.0 * BFt) * (dt ** 3 / 6.0)
+          + (FFB + FFB.T + 3.0 * (FBFt + FBFt.T)) * (dt ** 4 / 24.0)
+          + (F4B + F4B.T + 4.0 * (F3BFt + F3BFt.T) + 6.0 * F2BF2t) * (dt ** 5 / 120.0))
+    Qd.flat[::n + 1] += qc_diag * dt
     return Phi, Qd
 
 
@@ -271,9 +343,13 @@ class InsFilter:
     def nis(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
         """Normalised innovation squared z^T (H P H^T + R)^-1 z without updating."""
         R = np.asarray(R, dtype=float)
-        S = H @ self.P @ H.T + (np.diag(R) if R.ndim == 1 else R)
+        S = H @ self.P @ H.T
+        if R.ndim == 1:
+            S.flat[::S.shape[0] + 1] += R        # + diag(R)
+        else:
+            S = S + R
         try:
-            v = float(z @ np.linalg.solve(S, z))
+            v = float(z @ _solve1(S, np.asarray(z, dtype=float)))
         except np.linalg.LinAlgError:
             return math.inf
         return v if math.isfinite(v) else math.inf
@@ -285,29 +361,31 @@ class InsFilter:
         z = np.asarray(z, dtype=float).reshape(-1)
         H = np.asarray(H, dtype=float).reshape(z.size, self.n)
         R = np.asarray(R, dtype=float)
-        if R.ndim == 1:
-            R = np.diag(R)
         m = z.size
+        if R.ndim == 1:
+            Rd = R
+            R = np.zeros((m, m))
+            R.flat[::m + 1] = Rd
         if not math.isfinite(float(z.sum()) + float(H.sum()) + float(R.sum())):
             return UpdateResult(False, math.inf, m)
         P = self.P
         PHt = P @ H.T
         S = H @ PHt + R                                          # eq. 14 denominator
         try:
-            Sinv = np.linalg.inv(S)
+            Sinv = _inv(S)
         except np.linalg.LinAlgError:
             return UpdateResult(False, math.inf, m)
         nis = float(z @ Sinv @ z)
         if not math.isfinite(nis) or (gate is not None and nis > gate):
-            return UpdateResult(False, nis, m, innovation=z, s_diag=np.diag(S).copy())
+            return UpdateResult(False, nis, m, innovation=z, s_diag=S.diagonal().copy())
         K = PHt @ Sinv                                           # eq. 14
         dx = K @ z                                               # eq. 15 (prior x = 0)
-        IKH = self._eye - K @ H
+        IKH = _eye(self.n) - K @ H
         P = IKH @ P @ IKH.T + (K @ R) @ K.T                      # eq. 16, Joseph form
         P += P.T
         P *= 0.5
         self.P = P
-        return UpdateResult(True, nis, m, dx=dx, innovation=z, s_diag=np.diag(S).copy())
+        return UpdateResult(True, nis, m, dx=dx, innovation=z, s_diag=S.diagonal().copy())
 
     # ------------------------------------------------------------- integrity
     def check(self, full: bool = True) -> bool:
@@ -321,14 +399,8 @@ class InsFilter:
             return False
         P = 0.5 * (P + P.T)
         self.P = P
-        if float(np.min(np.diagonal(P))) > 0.0:
-            if not full:
-                return True
-            try:
-                np.linalg.cholesky(P)
-                return True
-            except np.linalg.LinAlgError:
-                pass
+        if float(P.diagonal().min()) > 0.0 and (not full or _is_pos_def(P)):
+            return True
         w, V = np.linalg.eigh(P)
         floor = 1e-12 * max(1.0, float(np.max(np.abs(w))))
         w = np.maximum(w, floor)
@@ -398,8 +470,11 @@ def h_body_velocity(layout: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_
     H = np.zeros((3, layout.n))
     cnb = c_bn.T
     lx = skew(lever_b)
-    H[:, 0:6] = np.hstack([-cnb @ skew(v_ned), cnb])
-    H[:, 9:15] = np.hstack([-lx, -lx])
+    H[:, 0:3] = -cnb @ skew(v_ned)
+    H[:, 3:6] = cnb
+    mlx = -lx
+    H[:, 9:12] = mlx
+    H[:, 12:15] = mlx
     if layout.gyro_scale:
         wb = np.asarray(w_b, dtype=float)
         H[:, layout.sg] = -lx * wb.reshape(1, 3)

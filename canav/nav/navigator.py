@@ -21,6 +21,7 @@ Pure numerics: no I/O, no asyncio, no CAN. Never sees the simulator's truth.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 
@@ -64,6 +65,37 @@ _STUCK_COUNT = 5          # identical consecutive raw samples -> STUCK
 _GYRO_MAX = 30.0          # rad/s, sum of |components| beyond which a gyro sample is impossible
 _ACCEL_MAX = 300.0        # m/s^2
 
+# NavFlag objects by value (IntFlag construction costs ~1 us per solution; they are immutable)
+_NAVFLAGS: dict = {}
+
+
+def _navflag(v: int) -> NavFlag:
+    f = _NAVFLAGS.get(v)
+    if f is None:
+        f = _NAVFLAGS[v] = NavFlag(v)
+    return f
+
+
+# NavSolution is built positionally on the per-sample path (keyword arguments cost
+# ~2.5 us more); the field order is checked here, else keywords are used.
+_SOL_FIELDS = tuple(f.name for f in dataclasses.fields(NavSolution))
+_SOL_POSITIONAL = _SOL_FIELDS == (
+    "t", "state", "flags", "lat", "lon", "height", "vel_ned", "roll", "pitch", "yaw", "rates", "accel",
+    "pos_cov_ned", "vel_std", "att_cov", "euler_std", "pos_att_cov", "gyro_bias", "accel_bias",
+    "gnss_age", "fix_method", "coast_time", "fading_factor")
+# a solution with NavSolution's own defaults, built from copies of one default
+# instance (its default factories cost ~15 us per solution)
+_SOL_DEFAULTS = [getattr(NavSolution(0.0, NavState.WAITING), k) for k in _SOL_FIELDS]
+_SOL_ARRAYS = tuple(i for i, v in enumerate(_SOL_DEFAULTS) if isinstance(v, np.ndarray))
+
+
+def _blank_solution(t: float, state: NavState, flags: NavFlag) -> NavSolution:
+    vals = _SOL_DEFAULTS[:]
+    vals[0], vals[1], vals[2] = t, state, flags
+    for i in _SOL_ARRAYS:
+        vals[i] = vals[i].copy()
+    return NavSolution(*vals)
+
 
 # ---------------------------------------------------------------------------
 # helpers for other body points (used by guidance for the control point)
@@ -80,12 +112,25 @@ def point_covariance(sol: NavSolution, lever_body_from_imu) -> np.ndarray:
     with the position-attitude cross-covariance when the solution carries it."""
     l = np.asarray(lever_body_from_imu, dtype=float).reshape(3)
     c = attitude.euler_to_dcm(sol.roll, sol.pitch, sol.yaw)
-    a = attitude.skew(c @ l)
+    return _point_cov(sol, c @ l)
+
+
+def point_position_and_covariance(sol: NavSolution, lever_body_from_imu) -> tuple[tuple[float, float, float], np.ndarray]:
+    """(point_position(sol, l), point_covariance(sol, l)) with one attitude matrix
+    (the same values; guidance needs both for every control-point update)."""
+    l = np.asarray(lever_body_from_imu, dtype=float).reshape(3)
+    c = attitude.euler_to_dcm(sol.roll, sol.pitch, sol.yaw)
+    cl = c @ l
+    return earth.offset_geodetic(sol.lat, sol.lon, sol.height, cl), _point_cov(sol, cl)
+
+
+def _point_cov(sol: NavSolution, cl: np.ndarray) -> np.ndarray:
+    a = attitude.skew(cl)
     p = np.asarray(sol.pos_cov_ned, dtype=float) + a @ np.asarray(sol.att_cov, dtype=float) @ a.T
     x = getattr(sol, "pos_att_cov", None)
     if x is not None:
         x = np.asarray(x, dtype=float)
-        if x.shape == (3, 3) and np.all(np.isfinite(x)):
+        if x.shape == (3, 3) and np.isfinite(x).all():
             p = p + x @ a.T + a @ x.T
     return 0.5 * (p + p.T)
 
@@ -813,29 +858,31 @@ class Navigator:
     # ======================================================== corrections
     def _feedback(self, dx: np.ndarray) -> None:
         ins = self.ins
-        if not np.all(np.isfinite(dx)):
+        if not np.isfinite(dx).all():
             self._flags_event |= _NF_FILTER_RESET
             return
-        phi, dv, dr = dx[PHI], dx[DV], dx[DR]
+        d = np.asarray(dx, dtype=float).tolist()      # Python floats: the same values as float(dx[i])
+        phi, dv, dr = d[0:3], d[3:6], d[6:9]
         lat0, lon0, h0 = ins.lat, ins.lon, ins.h
         ins.correct(phi, dv, dr)
-        self.history.correct((ins.lat - lat0, ins.lon - lon0, ins.h - h0,
-                              -float(dv[0]), -float(dv[1]), -float(dv[2])),
-                             tuple(float(x) for x in attitude.rotvec_to_quat(phi)))
+        self.history.correct((ins.lat - lat0, ins.lon - lon0, ins.h - h0, -dv[0], -dv[1], -dv[2]),
+                             tuple(attitude.rotvec_to_quat(phi).tolist()))
+        bg, bm, ba = self.bg, self.bm, self.ba
         for i in range(3):
-            self.bg[i] += float(dx[9 + i])
-            self.bm[i] += float(dx[12 + i])
-            self.ba[i] += float(dx[15 + i])
+            bg[i] += d[9 + i]
+            bm[i] += d[12 + i]
+            ba[i] += d[15 + i]
         if self.layout.gyro_scale:
+            sg = self.sg
             for i in range(3):
-                self.sg[i] += float(dx[18 + i])
-            self.mg[0] += float(dx[21])
-            self.mg[1] += float(dx[22])
-        self.k_odo += float(dx[self.layout.odo])
+                sg[i] += d[18 + i]
+            self.mg[0] += d[21]
+            self.mg[1] += d[22]
+        self.k_odo += d[self.layout.odo]
         if self.layout.gnss_bias:
             i = self.layout.gb.start
             for k in range(3):
-                self.b_gnss[k] += float(dx[i + k])
+                self.b_gnss[k] += d[i + k]
         self._cache = None
 
     def _update(self, kind: str, t: float, z, H, R, gate) -> "object":
@@ -908,7 +955,9 @@ class Navigator:
         # one update with the position rows and, when available, pitch and heading
         att = None
         if c.use_gnss_attitude and tm >= self._att_holdoff_until and tm >= self._att_next_t - 1e-6:
-            att = self._attitude_rows(tm)
+            # the INS state at tm looked up above (nothing has moved the INS or its
+            # history since), unless the fix was applied to the current state
+            att = self._attitude_rows(tm, None if now else past)
             if att is not None:
                 self._att_next_t = tm + c.attitude_interval
         if att is not None:
@@ -951,15 +1000,18 @@ class Navigator:
             self.detector.speed_hint(tm, self.gnss_filter.speed)
 
     # ============================================== pitch / heading (eq. 34)
-    def _attitude_rows(self, tm: float):
-        """(z, H, R) of the pitch and heading differences INS - 12-state filter, or None."""
+    def _attitude_rows(self, tm: float, past: tuple | None = None):
+        """(z, H, R) of the pitch and heading differences INS - 12-state filter, or None.
+        past: the INS state at tm when the caller already has it (history.at(tm),
+        or the current state when the history does not reach tm)."""
         c = self.cfg
         gf = self.gnss_filter
         v_min = c.heading_min_speed if c.nhc else c.heading_min_speed_no_nhc
         if not gf.initialised or gf.n_updates < 10 or gf.speed < v_min:
             return None
         ins = self.ins
-        past = self.history.at(tm)
+        if past is None:
+            past = self.history.at(tm)
         if past is None:
             past = ins.snapshot()
         cbn = attitude.quat_to_dcm(past[6:10])
@@ -1071,7 +1123,7 @@ class Navigator:
         self._flags_event = _NF_NONE
         if self.aligner.stationary:
             flags |= _NF_STATIONARY
-        sol = NavSolution(t=t, state=self.state, flags=NavFlag(flags))
+        sol = _blank_solution(t, self.state, _navflag(flags))
         if al.levelled:
             sol.roll, sol.pitch = float(al.roll), float(al.pitch)
             sol.euler_std = np.array([al.roll_std, al.pitch_std, math.inf])
@@ -1096,11 +1148,11 @@ class Navigator:
         J = euler_jacobian(p, y)
         pa = P[PHI, PHI]
         att = pa.copy()
-        eul = np.sqrt(np.maximum(np.diag(J @ pa @ J.T), 0.0))
+        eul = np.sqrt(np.maximum((J @ pa @ J.T).diagonal(), 0.0))
         self._cache = dict(
             pos_cov=P[DR, DR].copy(),
             pos_att=P[DR, PHI].copy(),
-            vel_std=np.sqrt(np.maximum(np.diag(P[DV, DV]), 0.0)),
+            vel_std=np.sqrt(np.maximum(P.diagonal()[3:6], 0.0)),
             att_cov=att,
             euler_std=eul,
             gyro_bias=np.array([self.bg[i] + self.bm[i] for i in range(3)]),
@@ -1140,9 +1192,9 @@ class Navigator:
         self._flags_event = _NF_NONE
         if self._stationary:
             flags |= _NF_STATIONARY
-        r, p, y = ins.euler()
-        w = self._w_out
         cr = ins.dcm_rows()
+        r, p, y = ins.euler_from_rows(cr)
+        w = self._w_out
         sp = self._speed
         if sp is not None and sp.direction in (-1, 1) and abs(t - sp.t) <= c.speed_timeout:
             if sp.direction < 0:
@@ -1164,16 +1216,24 @@ class Navigator:
         method = self.fix_method
         if state != NavState.NAVIGATING and coast > 0.0:
             method = FixMethod.DEAD_RECKONING
-        sol = NavSolution(
-            t=t, state=state, flags=NavFlag(flags),
-            lat=ins.lat, lon=ins.lon, height=ins.h,
-            vel_ned=np.array([ins.vn, ins.ve, ins.vd]),
-            roll=r, pitch=p, yaw=y, rates=rates, accel=acc,
-            pos_cov_ned=ch["pos_cov"], vel_std=ch["vel_std"], att_cov=ch["att_cov"],
-            euler_std=ch["euler_std"], gyro_bias=ch["gyro_bias"], accel_bias=ch["accel_bias"],
-            gnss_age=gnss_age, fix_method=method, coast_time=coast,
-            fading_factor=float(self.gnss_filter.fading_factor), pos_att_cov=ch["pos_att"],
-        )
+        vel = np.array([ins.vn, ins.ve, ins.vd])
+        nf = _navflag(flags)
+        ff = float(self.gnss_filter.fading_factor)
+        if _SOL_POSITIONAL:
+            sol = NavSolution(t, state, nf, ins.lat, ins.lon, ins.h, vel, r, p, y, rates, acc,
+                              ch["pos_cov"], ch["vel_std"], ch["att_cov"], ch["euler_std"], ch["pos_att"],
+                              ch["gyro_bias"], ch["accel_bias"], gnss_age, method, coast, ff)
+        else:
+            sol = NavSolution(
+                t=t, state=state, flags=nf,
+                lat=ins.lat, lon=ins.lon, height=ins.h,
+                vel_ned=vel,
+                roll=r, pitch=p, yaw=y, rates=rates, accel=acc,
+                pos_cov_ned=ch["pos_cov"], vel_std=ch["vel_std"], att_cov=ch["att_cov"],
+                euler_std=ch["euler_std"], gyro_bias=ch["gyro_bias"], accel_bias=ch["accel_bias"],
+                gnss_age=gnss_age, fix_method=method, coast_time=coast,
+                fading_factor=ff, pos_att_cov=ch["pos_att"],
+            )
         self._last_sol = sol
         self._good_snap = snap
         return sol

@@ -124,6 +124,15 @@ class Strapdown:
         yaw = math.atan2(c10, c00) % (2.0 * math.pi)
         return roll, pitch, yaw
 
+    @staticmethod
+    def euler_from_rows(c: tuple) -> tuple[float, float, float]:
+        """(roll, pitch, yaw) from dcm_rows() (the same arithmetic as euler(), for a
+        caller that needs both)."""
+        pitch = math.asin(max(-1.0, min(1.0, -c[6])))
+        roll = math.atan2(c[7], c[8])
+        yaw = math.atan2(c[3], c[0]) % (2.0 * math.pi)
+        return roll, pitch, yaw
+
     def earth_rate(self) -> tuple[float, float, float]:
         return (_OM * math.cos(self.lat), 0.0, -_OM * math.sin(self.lat))
 

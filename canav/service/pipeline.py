@@ -162,6 +162,9 @@ class Pipeline:
         self.encoder = OutputEncoder(cfg.node.preferred_address, priorities=prio)
         r = cfg.outputs.rates
         self._sched = {n: _Schedule(getattr(r, n)) for n in OUTPUT_NAMES if getattr(r, n) > 0}
+        # [lo, hi): sensor times at which no output is due (see _due)
+        self._quiet_lo = math.inf
+        self._quiet_hi = -math.inf
         self.stats = PipelineStats()
         self.started = False
         self.last_solution: NavSolution | None = None
@@ -172,8 +175,10 @@ class Pipeline:
         self._silent = False
         self._next_flush = -math.inf
         self._err_window: deque[float] = deque()
+        self._foreign_seen = 0
         self._address = self.claimer.address
         self._steer_dest = cfg.guidance.steering_address
+        self._pair_window = s.imu.pairing_window
 
     # ------------------------------------------------------------------ public
     def start(self, now: float) -> list[can.Message]:
@@ -191,20 +196,34 @@ class Pipeline:
         st.frames += 1
         t = float(msg.timestamp)
         out = self.start(t) if not self.started else []
-        self._clock(t)
-        claim = self.claimer.on_frame(msg, t) + self.claimer.tick(t)
+        last = self._t_newest
+        if last is None or not (last - TIME_JUMP_BACK <= t <= last + TIME_JUMP_FORWARD):
+            self._clock(t)
+        elif t > last:
+            self._t_newest = t
+        claimer = self.claimer
+        claim = claimer.on_frame(msg, t)
+        more = claimer.tick(t)
+        if more:
+            claim = claim + more
         if claim:
             self._follow_address()
             out += claim
             st.sent += len(claim)
+        dec = self.decoder
         try:
-            samples = self.decoder.feed(msg)
+            samples = dec.feed(msg)
         except DecodeError as exc:
             st.decode_errors[exc.kind] += 1
             self._err_window.append(t)
             samples = []
+        if dec.stats.foreign_frames != self._foreign_seen:
+            # a sensor's PGN from a node that is not (or no longer) its source: a
+            # second node transmitting as our IMU / GNSS / speed sensor
+            self._foreign_seen = dec.stats.foreign_frames
+            self._err_window.append(t)
         if t >= self._next_flush:       # half IMU epochs, stale fast-packet sessions
-            self._next_flush = t + self.config.sensors.imu.pairing_window
+            self._next_flush = t + self._pair_window
             samples = self.decoder.flush(t) + samples
         for smp in samples:
             out += self._sample(smp)
@@ -258,9 +277,14 @@ class Pipeline:
         st = self.stats
         errs = sum(st.decode_errors.values())
         addr = self.claimer.address
-        return (f"{state}; address 0x{addr:02X} {self.claimer.state.value}; frames {st.frames}, "
+        line = (f"{state}; address 0x{addr:02X} {self.claimer.state.value}; frames {st.frames}, "
                 f"sent {st.sent}, IMU epochs {st.imu_epochs}, fixes {st.gnss_fixes}, "
                 f"decode errors {errs}, time jumps {st.time_jumps}")
+        foreign = self.decoder.stats.foreign
+        if foreign:
+            top = sorted(foreign.items(), key=lambda kv: -kv[1])[:3]
+            line += "; foreign sources " + ", ".join(f"PGN {p} from 0x{a:02X} x{n}" for (p, a), n in top)
+        return line
 
     def reload_line(self) -> str:
         """Re-read the configured guidance line (SIGHUP); returns its name."""
@@ -289,6 +313,7 @@ class Pipeline:
             self._err_window.clear()
             for s in self._sched.values():
                 s.due = None
+            self._quiet_hi = -math.inf
             self._next_flush = -math.inf
             self._t_newest = t
         elif last is None or t > last:
@@ -318,15 +343,40 @@ class Pipeline:
             pass    # SSI2 is decoded but not used by the navigator
         return []
 
+    def _due(self, t: float) -> list[str]:
+        """Names of the outputs due at t (_Schedule.take of each). Between outputs
+        nothing is due: after the schedules were taken, every due time is known
+        and, while min(due) > t >= max(due - 1.5 period), no take() can fire (it
+        fires at t >= due, or when due - t > 2 periods: the clock went back)."""
+        if self._quiet_lo <= t < self._quiet_hi:
+            return []
+        sched = self._sched
+        due = [name for name, s in sched.items() if s.take(t)]
+        lo, hi = -math.inf, math.inf
+        for s in sched.values():
+            d = s.due
+            if d is None:
+                hi = -math.inf
+                break
+            if d < hi:
+                hi = d
+            d -= 1.5 * s.period
+            if d > lo:
+                lo = d
+        self._quiet_lo, self._quiet_hi = lo, hi
+        return due
+
     def _emit(self, sol: NavSolution, t: float) -> list[can.Message]:
-        due = [name for name, s in self._sched.items() if s.take(t)]
+        due = self._due(t)
         # guidance runs when an output that carries it is due (its own rate), not on every epoch
-        if self.last_guidance is None or any(n in _GUIDANCE_OUTPUTS for n in due):
+        if self.last_guidance is None or (due and not _GUIDANCE_OUTPUTS.isdisjoint(due)):
             self.last_guidance = self.guidance.update(sol)
         g = self.last_guidance
         self.last_solution = sol
         if sol.valid:
             self.stats.solutions_valid += 1
+        if not due:
+            return []
         if not self.claimer.can_send:
             self.stats.suppressed_unclaimed += len(due)
             return []

@@ -12,7 +12,10 @@ IMU output convention (documented in docs/simulation.md): each sample is the
 previous sample, i.e. delta-angle / dt and delta-velocity / dt of an
 integrating sensor, stamped at the end of the interval. A strapdown should
 therefore use gyro * dt as the rotation increment over [t_prev, t] (not the
-rate at t), which matters at 10 Hz in a 17 deg/s turn.
+rate at t), which matters at 10 Hz in a 17 deg/s turn. The white noise is
+the increment of one Wiener process per axis over the sample's interval, and
+the bias variation one Gauss-Markov path, both fixed in time: a seed gives the
+same noise at every sampling rate (a paired rate comparison).
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from canav.samples import FixMethod, GnssFix, ImuSample, SpeedKind, SpeedSample
 from canav.sim.kinematics import TruthSeries
 
 DEG = math.pi / 180.0
+_NOISE_GRID = 1e-3     # s, grid of the IMU white-noise paths (finer for rates above 450 Hz)
+_MARKOV_GRID = 0.01    # s, grid of the gyro bias variation
 
 
 class _Stream:
@@ -46,6 +51,75 @@ class _Stream:
                 new = self.rng.random((self.block, self.width))
             self.buf = np.concatenate([self.buf, new])
         out, self.buf = self.buf[:n], self.buf[n:]
+        return out
+
+
+class _WienerPath:
+    """A 3-axis standard Wiener process W(t) that does not depend on where it
+    is sampled: its values on a fixed grid (step h, from `grid`) are shared by
+    every sampling, and W at a time between grid points is drawn from the
+    Brownian bridge of its cell (from `bridge`). So an IMU at 10 Hz and one at
+    100 Hz of the same seed see the same white noise, each averaged over its
+    own intervals: (W(t_k) - W(t_k-1)) / dt ~ N(0, 1/dt) exactly, as long as
+    no two sample times fall in one cell (h is below half the shortest
+    interval)."""
+
+    def __init__(self, grid: _Stream, bridge: _Stream, h: float, t0: float):
+        self.grid, self.bridge, self.h = grid, bridge, h
+        self.k0 = math.floor(t0 / h)
+        self.W = np.zeros((1, 3))
+
+    def _extend(self, k_last: int) -> None:
+        n = k_last - (self.k0 + len(self.W) - 1)
+        if n > 0:
+            inc = self.grid.take(n) * math.sqrt(self.h)
+            self.W = np.concatenate([self.W, self.W[-1] + np.cumsum(inc, axis=0)])
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """W at increasing times t (each time asked once), then forget the grid before t[-1]."""
+        x = np.asarray(t, dtype=float) / self.h
+        k = np.floor(x).astype(np.int64)
+        u = (x - k)[:, None]
+        self._extend(int(k[-1]) + 1)
+        i = k - self.k0
+        a, b = self.W[i], self.W[i + 1]
+        out = a + u * (b - a) + np.sqrt(self.h * u * (1.0 - u)) * self.bridge.take(len(k))
+        drop = int(k[-1]) - self.k0
+        if drop > 0:
+            self.W = self.W[drop:]
+            self.k0 += drop
+        return out
+
+
+class _MarkovPath:
+    """A 3-axis first-order Gauss-Markov process (sigma, tau) on a fixed grid
+    (exact AR(1) steps of h), linearly interpolated: the same realisation
+    whatever the sampling rate."""
+
+    def __init__(self, drive: _Stream, sigma: float, tau: float, h: float, t0: float, x0: np.ndarray):
+        self.drive, self.sigma, self.h = drive, sigma, h
+        self.phi = math.exp(-h / tau)
+        self.k0 = math.floor(t0 / h)
+        self.X = np.asarray(x0, dtype=float).reshape(1, 3)
+
+    def _extend(self, k_last: int) -> None:
+        n = k_last - (self.k0 + len(self.X) - 1)
+        if n > 0:
+            d = self.drive.take(n) * self.sigma * math.sqrt(1.0 - self.phi * self.phi)
+            new = lfilter([1.0], [1.0, -self.phi], d, axis=0, zi=(self.phi * self.X[-1])[None, :])[0]
+            self.X = np.concatenate([self.X, new])
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        x = np.asarray(t, dtype=float) / self.h
+        k = np.floor(x).astype(np.int64)
+        u = (x - k)[:, None]
+        self._extend(int(k[-1]) + 1)
+        i = k - self.k0
+        out = self.X[i] + u * (self.X[i + 1] - self.X[i])
+        drop = int(k[-1]) - self.k0
+        if drop > 0:
+            self.X = self.X[drop:]
+            self.k0 += drop
         return out
 
 
@@ -151,6 +225,17 @@ class ImuModel:
         self._s_gyro = _Stream(np.random.default_rng(rng.integers(2**63)))
         self._s_accel = _Stream(np.random.default_rng(rng.integers(2**63)))
         self._s_markov = _Stream(np.random.default_rng(rng.integers(2**63)))
+        self._s_gyro_bridge = _Stream(np.random.default_rng(rng.integers(2**63)))
+        self._s_accel_bridge = _Stream(np.random.default_rng(rng.integers(2**63)))
+        # the white noise and the bias variation are processes in time, shared by
+        # every sampling rate of the same seed (a paired 10 Hz / 100 Hz comparison)
+        h = min(_NOISE_GRID, 0.45 / cfg.rate)
+        self._wg = _WienerPath(self._s_gyro, self._s_gyro_bridge, h, t0)
+        self._wa = _WienerPath(self._s_accel, self._s_accel_bridge, h, t0)
+        self._mk = _MarkovPath(self._s_markov, cfg.gyro_markov_sigma, cfg.gyro_markov_tau, _MARKOV_GRID,
+                               t0, self._markov)
+        self._wg_last = self._wg.at(np.array([t0]))[0]
+        self._wa_last = self._wa.at(np.array([t0]))[0]
         self._wi = _Integrator()
         self._fi = _Integrator()
         self._t_last = t0
@@ -187,13 +272,15 @@ class ImuModel:
         if cfg.errors:
             ecfg = self.errors
             nl = ecfg.gyro_nonlinearity * w * np.abs(w) / cfg.gyro_full_scale
-            phi = math.exp(-1.0 / (cfg.rate * cfg.gyro_markov_tau))
-            drive = self._s_markov.take(n) * cfg.gyro_markov_sigma * math.sqrt(1.0 - phi * phi)
-            markov = lfilter([1.0], [1.0, -phi], drive, axis=0, zi=(phi * self._markov)[None, :])[0]
-            self._markov = markov[-1].copy()
-            bias = ecfg.gyro_bias + markov
-            w_m = (w + nl) @ self._kg.T + bias + self._s_gyro.take(n) * cfg.gyro_noise_density / np.sqrt(dt)
-            f_m = f @ self._ka.T + ecfg.accel_bias + self._s_accel.take(n) * cfg.accel_noise_density / np.sqrt(dt)
+            bias = ecfg.gyro_bias + self._mk.at(tk)
+            # white noise: increments of the Wiener paths over each interval
+            wg = self._wg.at(tk)
+            wa = self._wa.at(tk)
+            ng = np.diff(np.concatenate([self._wg_last[None, :], wg]), axis=0) / dt
+            na = np.diff(np.concatenate([self._wa_last[None, :], wa]), axis=0) / dt
+            self._wg_last, self._wa_last = wg[-1], wa[-1]
+            w_m = (w + nl) @ self._kg.T + bias + ng * cfg.gyro_noise_density
+            f_m = f @ self._ka.T + ecfg.accel_bias + na * cfg.accel_noise_density
             stamp = tk + cfg.stamp_delay_max * self._s_stamp.take(n)[:, 0]
         else:
             bias = np.zeros((n, 3))

@@ -103,7 +103,7 @@ def test_discretisation_against_expm_and_van_loan():
     E = scipy.linalg.expm(M * dt)
     q_vl = E[n:, n:].T @ E[:n, n:]
     scale = np.sqrt(np.outer(np.diag(q_vl), np.diag(q_vl)))
-    assert np.max(np.abs(Qd - q_vl) / np.maximum(scale, 1e-300)) < 2e-3
+    assert np.max(np.abs(Qd - q_vl) / np.maximum(scale, 1e-300)) < 1e-5
 
 
 @settings(max_examples=40, deadline=None)

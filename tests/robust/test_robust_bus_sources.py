@@ -53,24 +53,58 @@ def test_second_node_as_the_imu_is_skipped_and_reported():
     assert dec.stats.half_epochs == 0
 
 
-def test_second_imu_without_allow_list_is_kept_apart_by_source():
-    """Without an allow-list both nodes' epochs come out, each paired with its
-    own halves and marked with its source address (so the consumer can tell them
-    apart); no epoch mixes the halves of two nodes."""
+def _two_imus(dec, n=20):
     real, fake = SensorEncoder(imu_source=IMU), SensorEncoder(imu_source=0x85)
-    dec = InputDecoder()
     got = []
-    for k in range(20):
+    for k in range(n):
         s, f = _imu(k), _imu(k, sign=-1.0)
         ari, accs = real.imu(s)
         fari, faccs = fake.imu(ImuSample(s.t + 0.001, f.gyro, f.accel))
         for m in (ari, fari, accs, faccs):
             got += dec.feed(m)
+    return got
+
+
+def test_second_imu_without_allow_list_is_locked_out_and_reported():
+    """Without an allow-list the decoder locks the IMU onto the first node that
+    sends it: the second node's ARI/ACCS never reach the navigator, and every
+    one of its frames is counted as foreign under its address (the service puts
+    that in its status line and the status frame's INPUT_ERRORS bit)."""
+    dec = InputDecoder()
+    got = _two_imus(dec)
+    assert [r.source for r in got] == [IMU] * 20
+    for k, r in enumerate(got):
+        assert np.sign(r.accel[2]) == -1 and r.flags == ImuFlag.NONE
+    assert dec.stats.locked == {"imu": IMU}
+    assert dec.stats.foreign[(61482, 0x85)] == 20 and dec.stats.foreign[(61485, 0x85)] == 20
+    assert dec.stats.summary()["foreign"] == {"61482/0x85": 20, "61485/0x85": 20}
+
+
+def test_second_imu_without_lock_is_kept_apart_by_source():
+    """With lock_sources off both nodes' epochs come out, each paired with its
+    own halves and marked with its source address; no epoch mixes two nodes."""
+    dec = InputDecoder(InputConfig(lock_sources=False))
+    got = _two_imus(dec)
     by = {IMU: [r for r in got if r.source == IMU], 0x85: [r for r in got if r.source == 0x85]}
     assert len(by[IMU]) == 20 and len(by[0x85]) == 20
     for k in range(20):
         assert np.sign(by[IMU][k].accel[2]) == -1 and np.sign(by[0x85][k].accel[2]) == 1
         assert by[IMU][k].flags == ImuFlag.NONE and by[0x85][k].flags == ImuFlag.NONE
+
+
+def test_each_speed_pgn_locks_on_its_own_source():
+    """Wheel speed from the tractor ECU and radar speed from another node: each
+    PGN locks onto its own sender; a third node repeating 65096 is foreign."""
+    dec = InputDecoder()
+    tecu, radar, rogue = SensorEncoder(speed_source=0x20), SensorEncoder(speed_source=0x21), SensorEncoder(speed_source=0x22)
+    out = []
+    for enc, smp in ((tecu, SpeedSample(1.0, 3.0, 1, SpeedKind.WHEEL)), (radar, SpeedSample(1.0, 3.1, 1, SpeedKind.GROUND)),
+                     (rogue, SpeedSample(1.0, 9.0, 1, SpeedKind.WHEEL))):
+        for m in enc.speed(smp):
+            out += dec.feed(m)
+    assert [(o.kind, o.source) for o in out] == [(SpeedKind.WHEEL, 0x20), (SpeedKind.GROUND, 0x21)]
+    assert dec.stats.locked == {"wheel_speed": 0x20, "ground_speed": 0x21}
+    assert dec.stats.foreign[(65096, 0x22)] == 1
 
 
 def test_allow_list_per_sensor():

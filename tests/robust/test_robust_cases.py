@@ -33,15 +33,20 @@ def figures(case: str) -> dict:
     return {f.name: f.value for f in figs}
 
 
+@pytest.mark.unmet  # issue 6: ideal-observer bound 0.25 m / 0.32 deg 1-sigma for this IMU (docs/nav-ins.md)
 def test_outage_30s_with_wheel_speed():
     f = figures("outage30")
     assert f["largest horizontal error in the outage (navigator)"] <= 0.2
     assert f["largest horizontal error in the outage (control point)"] <= 0.2
     assert f["largest heading error in the outage"] <= 0.3          # deg
+
+
+def test_outage_30s_with_wheel_speed_flags():
+    f = figures("outage30")
     assert f["solutions in the outage not COASTING/GNSS_LOST/DEAD_RECKONING"] == 0
 
 
-@pytest.mark.unmet  # issue 6: 2-9 m measured against 1.0 m (docs/robustness.md)
+@pytest.mark.unmet  # issue 6: 1.0 m; ideal-observer bound 4.6 m 1-sigma for this IMU (docs/nav-ins.md)
 def test_outage_30s_non_holonomic_constraint_only():
     f = figures("outage30-nhc")
     assert f["largest horizontal error in the outage (navigator)"] <= 1.0

@@ -132,3 +132,41 @@ def test_fix_time_mapper_running_minimum():
     t_rx = 86400.0 * 20000 + 50010.0 + offset + 30.0
     assert t_rx - m.t_meas(t_rx, 50010.0, 20000) == pytest.approx(0.02)
     assert m.restarts == 1
+
+
+def test_second_node_sending_as_the_imu_is_locked_out_and_reported(short_run, short_frames, run_config):
+    """No IMU allow-list: the decoder locks onto the first IMU node (0x80). A
+    second node (0x85) then sends ARI/ACCS with other values (the real IMU's
+    frames of 15 s earlier, mid-way between the real epochs) interleaved with the real ones: the navigation stays
+    as accurate as without it, the status line names the intruder and the
+    status frame carries INPUT_ERRORS while it sends."""
+    pipe = Pipeline(run_config(sensors={"imu": {"sources": None}}))
+    imu_pgns = (J.PGN_ARI, J.PGN_ACCS)
+    real = [m for m in short_frames if J.pgn_of(m.arbitration_id) in imu_pgns]
+    old = {}
+    frames = []
+    n_rogue, t_rogue = 0, None
+    for m in short_frames:
+        frames.append(m)
+        pgn = J.pgn_of(m.arbitration_id)
+        if pgn in imu_pgns:
+            old.setdefault(pgn, []).append(m.data)
+            if m.timestamp > 1.7e9 + 10.0 and len(old[pgn]) > 150:
+                frames.append(can.Message(timestamp=m.timestamp + 0.05, data=old[pgn][-150],
+                                          arbitration_id=J.make_id(pgn, 0x85, 3), is_extended_id=True))
+                n_rogue += 1
+                t_rogue = t_rogue or m.timestamp
+    assert real and n_rogue > 400
+    frames.sort(key=lambda m: m.timestamp)
+    out = list(run_frames(pipe, frames))
+    err = horizontal_errors(short_run, decode(out, J.PGN_POSITION_RAPID), 1.7e9)
+    assert len(err) > 150 and np.percentile(err, 95) < 0.05
+    st = pipe.decoder.stats
+    assert st.locked["imu"] == 0x80 and st.foreign_frames == n_rogue
+    assert "from 0x85" in pipe.summary()
+    status = [(t, d["FaultBits"]) for t, d in decode(out, J.PGN_CANAV_STATUS)]
+    from canav.bus.outputs import StatusFault
+    late = [b for t, b in status if t > t_rogue + 1.5]
+    early = [b for t, b in status if t < t_rogue - 0.5]
+    assert late and all(b & int(StatusFault.INPUT_ERRORS) for b in late)
+    assert early and not any(b & int(StatusFault.INPUT_ERRORS) for b in early)

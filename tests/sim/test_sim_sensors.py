@@ -88,6 +88,55 @@ def test_imu_errors_match_configuration():
     assert len({tuple(x) for x in biases}) == 8
 
 
+def _noise_only(rate: float, **kw) -> ImuConfig:
+    return ImuConfig(rate=rate, gyro_bias_max=0.0, gyro_markov_sigma=0.0, gyro_scale_max=0.0,
+                     gyro_nonlinearity_max=0.0, gyro_misalignment_max=0.0, accel_bias_max=0.0,
+                     accel_scale_max=0.0, accel_misalignment_max=0.0, stamp_delay_max=0.0, **kw)
+
+
+def test_white_noise_is_one_process_whatever_the_rate():
+    # The same seed at 10 Hz and at 100 Hz: the 10 Hz sample's noise over
+    # [t_k-1, t_k] is the mean of the ten 100 Hz samples' noise over it (the
+    # noise is one Wiener process averaged over each interval), so a 10 Hz /
+    # 100 Hz comparison is paired. Without jitter the interval ends are grid
+    # points of the path up to round-off in t / h (the bridge draws there have
+    # a sigma of sqrt(h u) with u ~ 1e-12: ~3e-8 rad), so they agree to 1e-6 of
+    # a noise whose sigma per 10 Hz sample is 8e-4 rad/s (gyro) / 6e-3 m/s^2.
+    t = np.arange(0.0, 30.0, 0.002)
+    truth = synthetic_truth(t)
+    imu10 = ImuModel(_noise_only(10.0, interval_jitter=0.0), np.random.default_rng(5))
+    imu100 = ImuModel(_noise_only(100.0, interval_jitter=0.0), np.random.default_rng(5))
+    s10, s100 = imu10.process(truth), imu100.process(truth)
+    n = len(s10)
+    g10 = np.array([s.gyro for s in s10])
+    g100 = np.array([s.gyro for s in s100])[: 10 * n].reshape(n, 10, 3).mean(axis=1)
+    a10 = np.array([s.accel for s in s10])
+    a100 = np.array([s.accel for s in s100])[: 10 * n].reshape(n, 10, 3).mean(axis=1)
+    np.testing.assert_allclose(g10, g100, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(a10, a100, rtol=0, atol=1e-6)
+    # and it is white: consecutive 100 Hz samples are uncorrelated
+    g = np.array([s.gyro for s in s100])
+    r = np.corrcoef(g[1:, 0], g[:-1, 0])[0, 1]
+    assert abs(r) < 4.0 / math.sqrt(len(g))
+
+
+def test_noise_does_not_depend_on_chunking():
+    # jittered intervals (bridge draws between grid points): one chunk or many, the same samples
+    t = np.arange(0.0, 20.0, 0.002)
+    truth = synthetic_truth(t)
+    cfg = ImuConfig(rate=100.0)
+    whole = ImuModel(cfg, np.random.default_rng(9)).process(truth)
+    imu = ImuModel(cfg, np.random.default_rng(9))
+    parts = []
+    for a in range(0, len(t), 1234):
+        sub = synthetic_truth(t[a:a + 1235])
+        parts += imu.process(sub)
+    assert len(parts) == len(whole)
+    # (the truth's running integral differs across chunk joins by round-off, ~1e-11)
+    np.testing.assert_allclose([s.gyro for s in parts], [s.gyro for s in whole], rtol=0, atol=1e-9)
+    np.testing.assert_allclose([s.accel for s in parts], [s.accel for s in whole], rtol=0, atol=1e-9)
+
+
 def test_gyro_sensitivity_error_and_misalignment_scale_a_turn():
     # constant yaw rate of 17 deg/s: the measured mean minus the bias differs
     # from the truth by the sensitivity error (at most 6 %) plus the

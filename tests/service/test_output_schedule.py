@@ -1,0 +1,61 @@
+"""Pipeline._due (the outputs due at an IMU epoch, with its shortcut between
+outputs) against the plain rule: _Schedule.take of every output, one by one."""
+
+import random
+
+import pytest
+
+from canav.service.config import config_from_dict
+from canav.service.pipeline import Pipeline, _Schedule
+
+RATES = {"position_rapid": 10.0, "heading": 10.0, "cog_sog": 4.0, "gnss_position": 1.0, "status": 1.0,
+         "guidance_command": 10.0, "attitude": 100.0, "vehicle_position": 0.5}
+
+
+def times(rng: random.Random, n: int):
+    """Sensor times at ~100 Hz with jitter, duplicates, short and long gaps, small and large
+    steps back (the rule's 'clock went back' branch fires 2 periods before a due time)."""
+    t = 1000.0
+    for _ in range(n):
+        r = rng.random()
+        if r < 0.01:
+            t -= rng.uniform(0.01, 30.0)      # the clock went back
+        elif r < 0.02:
+            t += rng.uniform(0.5, 20.0)       # a gap
+        elif r < 0.03:
+            pass                              # the same time again
+        elif r < 0.08:
+            t -= rng.uniform(0.0, 0.06)       # a little back (within TIME_JUMP_BACK)
+        else:
+            t += 0.01 + rng.uniform(-0.003, 0.003)
+        yield t
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_due_matches_take_of_every_schedule(seed):
+    rng = random.Random(seed)
+    pipe = Pipeline(config_from_dict({"bus": {"interface": "virtual"}}))
+    rates = {k: v for k, v in RATES.items() if rng.random() < 0.8} or {"heading": 10.0}
+    pipe._sched = {k: _Schedule(v) for k, v in rates.items()}
+    pipe._quiet_lo, pipe._quiet_hi = float("inf"), -float("inf")
+    ref = {k: _Schedule(v) for k, v in rates.items()}
+    n_due = 0
+    for i, t in enumerate(times(rng, 6000)):
+        if i % 1500 == 777:
+            # what Pipeline._clock does on a time jump: every schedule restarts
+            for s in list(pipe._sched.values()) + list(ref.values()):
+                s.due = None
+            pipe._quiet_hi = -float("inf")
+        expect = [k for k, s in ref.items() if s.take(t)]
+        got = pipe._due(t)
+        assert got == expect, (i, t)
+        assert [s.due for s in pipe._sched.values()] == [s.due for s in ref.values()]
+        n_due += len(got)
+    assert n_due > 500       # the outputs did run
+
+
+def test_no_outputs_configured():
+    pipe = Pipeline(config_from_dict({"bus": {"interface": "virtual"}}))
+    pipe._sched = {}
+    pipe._quiet_lo, pipe._quiet_hi = float("inf"), -float("inf")
+    assert pipe._due(1.0) == [] and pipe._due(2.0) == []
