@@ -96,8 +96,15 @@ class Daemon:
         return self.proc.returncode
 
 
-def candump(path: Path):
-    return subprocess.Popen(["candump", "-L", CHANNEL], stdout=open(path, "w"), stderr=subprocess.DEVNULL)
+def candump(path: Path, filters: str = ""):
+    """candump -L of vcan0; `filters` (",id:mask,...") are kernel filters: under the
+    flood an unfiltered candump inside UML hits ENOBUFS and exits."""
+    return subprocess.Popen(["candump", "-L", CHANNEL + filters], stdout=open(path, "w"),
+                            stderr=subprocess.DEVNULL)
+
+
+# the IMU's ARI and ACCS (source 0x80) and our 129025 (source 0x90), any priority
+SCORE_FILTER = ",00F02A80:03FFFFFF,00F02D80:03FFFFFF,01F80190:03FFFFFF"
 
 
 def read_capture(path: Path):
@@ -145,8 +152,11 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
         dump.wait(5)
     assert rc == 0, d.log()
     capture = read_capture(cap)
-    # each output is scored at the simulation time of the IMU frame that caused it, found
-    # by its identifier and data (candump may drop frames under the flood: no counting)
+    # each output is scored at the simulation time it stands for: that of the latest IMU
+    # frame captured before it (found by its identifier and data) plus the capture time
+    # elapsed since that frame. candump may drop frames under the flood (no counting), and
+    # when it drops the epoch that caused an output, the elapsed time still maps the output
+    # onto its own epoch instead of the one before (0.1 s = 30 cm at 3 m/s)
     sim_times, repeated = {}, set()
     for m in frames:
         if J.pgn_of(m.arbitration_id) in (J.PGN_ARI, J.PGN_ACCS):
@@ -156,6 +166,10 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
             sim_times[key] = m.timestamp
     for key in repeated:              # only frames whose content is unique in the log
         del sim_times[key]
+    # Accuracy is scored outside the flood and the 2 s after it: during the flood the
+    # sensor simulator itself (canplayer, on the same CPU in UML) is starved and sends
+    # its frames in late bursts, so their receive stamps are not the sensor's times; what
+    # the flood must not do to canav is stop its output, checked below.
     c = IDX.codec(J.PGN_POSITION_RAPID)
     err, flood_t = [], []
     t_cause = None
@@ -163,22 +177,25 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
         aid = m.arbitration_id
         key = (aid, bytes(m.data))
         if J.pgn_of(aid) in (J.PGN_ARI, J.PGN_ACCS) and J.source_of(aid) == 0x80:
-            t_cause = sim_times.get(key)      # None: not unique, do not score its output
+            ts = sim_times.get(key)           # None: not unique, do not score its output
+            t_cause = None if ts is None else (ts, m.timestamp)
             continue
         if J.pgn_of(aid) != J.PGN_POSITION_RAPID or J.source_of(aid) != ADDR or t_cause is None:
             continue
         v = c.decode(m.data, si=True)
         if v["Latitude"] is None:
             continue
-        tr = sim.truth.at(t_cause)
+        t_sim = t_cause[0] + (m.timestamp - t_cause[1])
+        if flood_on <= m.timestamp <= flood_off + 2.0:
+            flood_t.append(t_sim)
+            continue
+        tr = sim.truth.at(t_sim)
         e = geodetic_difference_ned(v["Latitude"], v["Longitude"], 0.0, float(tr.lat), float(tr.lon), 0.0)
         err.append(math.hypot(e[0], e[1]))
-        flood_t.append(t_cause)
     err = np.array(err)
     assert len(err) > 100, d.log()[-3000:]
     assert np.percentile(err, 95) < 0.05
-    # output during the flood (sim time ~30..35 s) continues; candump itself drops frames
-    # under the flood in UML, so only a part of the 10 Hz position frames is seen and scored
+    # output during the flood (sim time ~30..35 s) continues
     during = [t for t in flood_t if 31.0 <= t <= 34.0]
     assert len(during) >= 5
 
