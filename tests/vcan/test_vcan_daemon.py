@@ -135,15 +135,18 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
     frames = sim_log(sim, log)
     cap = tmp_path / "capture.log"
     d = Daemon(cfg, tmp_path)
-    dump = candump(cap)
+    dump = candump(cap, SCORE_FILTER)
+    flood_on = flood_off = math.inf
     try:
         player = subprocess.Popen(["canplayer", "-I", str(log), f"{CHANNEL}=can0"])
         time.sleep(30.0)
+        flood_on = time.time()
         flood = subprocess.Popen(["cangen", CHANNEL, "-g", "0", "-e", "-I", "r", "-L", "r", "-D", "r"],
                                  stderr=subprocess.DEVNULL)
         time.sleep(5.0)
         flood.send_signal(signal.SIGTERM)
         flood.wait(5)
+        flood_off = time.time()
         player.wait(120)
         time.sleep(0.5)
     finally:
