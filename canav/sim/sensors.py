@@ -20,6 +20,7 @@ same noise at every sampling rate (a paired rate comparison).
 
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass
 
@@ -54,7 +55,41 @@ class _Stream:
         return out
 
 
-class _WienerPath:
+class _GridPath(abc.ABC):
+    """A 3-axis random process stored on a fixed time grid (step h) from t0 on,
+    extended on demand from a block-drawn stream, so that its realisation does
+    not depend on where or how often it is sampled. `at(t)` (increasing times)
+    returns it at t and forgets the grid before t[-1]. Subclasses define the
+    grid values (`_steps`) and the value between grid points (`_between`)."""
+
+    def __init__(self, h: float, t0: float, x0):
+        self.h = h
+        self.k0 = math.floor(t0 / h)
+        self.X = np.asarray(x0, dtype=float).reshape(1, 3)
+
+    @abc.abstractmethod
+    def _steps(self, n: int) -> np.ndarray:
+        """The next n grid values after self.X[-1]."""
+
+    def _between(self, a: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return a + u * (b - a)
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        x = np.asarray(t, dtype=float) / self.h
+        k = np.floor(x).astype(np.int64)
+        n = int(k[-1]) + 1 - (self.k0 + len(self.X) - 1)
+        if n > 0:
+            self.X = np.concatenate([self.X, self._steps(n)])
+        i = k - self.k0
+        out = self._between(self.X[i], self.X[i + 1], (x - k)[:, None])
+        drop = int(k[-1]) - self.k0
+        if drop > 0:
+            self.X = self.X[drop:]
+            self.k0 += drop
+        return out
+
+
+class _WienerPath(_GridPath):
     """A 3-axis standard Wiener process W(t) that does not depend on where it
     is sampled: its values on a fixed grid (step h, from `grid`) are shared by
     every sampling, and W at a time between grid points is drawn from the
@@ -65,62 +100,29 @@ class _WienerPath:
     interval)."""
 
     def __init__(self, grid: _Stream, bridge: _Stream, h: float, t0: float):
-        self.grid, self.bridge, self.h = grid, bridge, h
-        self.k0 = math.floor(t0 / h)
-        self.W = np.zeros((1, 3))
+        super().__init__(h, t0, np.zeros(3))
+        self.grid, self.bridge = grid, bridge
 
-    def _extend(self, k_last: int) -> None:
-        n = k_last - (self.k0 + len(self.W) - 1)
-        if n > 0:
-            inc = self.grid.take(n) * math.sqrt(self.h)
-            self.W = np.concatenate([self.W, self.W[-1] + np.cumsum(inc, axis=0)])
+    def _steps(self, n: int) -> np.ndarray:
+        return self.X[-1] + np.cumsum(self.grid.take(n) * math.sqrt(self.h), axis=0)
 
-    def at(self, t: np.ndarray) -> np.ndarray:
-        """W at increasing times t (each time asked once), then forget the grid before t[-1]."""
-        x = np.asarray(t, dtype=float) / self.h
-        k = np.floor(x).astype(np.int64)
-        u = (x - k)[:, None]
-        self._extend(int(k[-1]) + 1)
-        i = k - self.k0
-        a, b = self.W[i], self.W[i + 1]
-        out = a + u * (b - a) + np.sqrt(self.h * u * (1.0 - u)) * self.bridge.take(len(k))
-        drop = int(k[-1]) - self.k0
-        if drop > 0:
-            self.W = self.W[drop:]
-            self.k0 += drop
-        return out
+    def _between(self, a, b, u):
+        return a + u * (b - a) + np.sqrt(self.h * u * (1.0 - u)) * self.bridge.take(len(u))
 
 
-class _MarkovPath:
+class _MarkovPath(_GridPath):
     """A 3-axis first-order Gauss-Markov process (sigma, tau) on a fixed grid
     (exact AR(1) steps of h), linearly interpolated: the same realisation
     whatever the sampling rate."""
 
     def __init__(self, drive: _Stream, sigma: float, tau: float, h: float, t0: float, x0: np.ndarray):
-        self.drive, self.sigma, self.h = drive, sigma, h
+        super().__init__(h, t0, x0)
+        self.drive, self.sigma = drive, sigma
         self.phi = math.exp(-h / tau)
-        self.k0 = math.floor(t0 / h)
-        self.X = np.asarray(x0, dtype=float).reshape(1, 3)
 
-    def _extend(self, k_last: int) -> None:
-        n = k_last - (self.k0 + len(self.X) - 1)
-        if n > 0:
-            d = self.drive.take(n) * self.sigma * math.sqrt(1.0 - self.phi * self.phi)
-            new = lfilter([1.0], [1.0, -self.phi], d, axis=0, zi=(self.phi * self.X[-1])[None, :])[0]
-            self.X = np.concatenate([self.X, new])
-
-    def at(self, t: np.ndarray) -> np.ndarray:
-        x = np.asarray(t, dtype=float) / self.h
-        k = np.floor(x).astype(np.int64)
-        u = (x - k)[:, None]
-        self._extend(int(k[-1]) + 1)
-        i = k - self.k0
-        out = self.X[i] + u * (self.X[i + 1] - self.X[i])
-        drop = int(k[-1]) - self.k0
-        if drop > 0:
-            self.X = self.X[drop:]
-            self.k0 += drop
-        return out
+    def _steps(self, n: int) -> np.ndarray:
+        d = self.drive.take(n) * self.sigma * math.sqrt(1.0 - self.phi * self.phi)
+        return lfilter([1.0], [1.0, -self.phi], d, axis=0, zi=(self.phi * self.X[-1])[None, :])[0]
 
 
 class _Integrator:
