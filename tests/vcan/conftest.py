@@ -3,7 +3,9 @@
     tools/uml-run python -m pytest tests/vcan -q
 
 Outside (no AF_CAN in the kernel, or no vcan0) every test here is skipped with
-the reason."""
+the reason, unless CANAV_REQUIRE_VCAN=1 (as tools/run-tests sets it): then the run
+stops with the reason and exit status 1, so a CI run that lost its kernel stack cannot
+pass by skipping."""
 
 import os
 import shutil
@@ -33,6 +35,9 @@ def _why_not() -> str | None:
 
 def pytest_collection_modifyitems(config, items):
     reason = _why_not()
+    if reason and os.environ.get("CANAV_REQUIRE_VCAN") == "1" and any(
+            "tests/vcan" in str(i.fspath).replace(os.sep, "/") for i in items):
+        pytest.exit(f"CANAV_REQUIRE_VCAN=1 but {reason}", returncode=1)
     for item in items:
         if "tests/vcan" in str(item.fspath).replace(os.sep, "/"):
             item.add_marker(pytest.mark.vcan)

@@ -22,6 +22,7 @@ from canav.bus import j1939 as J
 from canav.bus.dbc import default_index
 from canav.nav.earth import geodetic_difference_ned
 from canav.nav.solution import NavFlag, NavState
+from canav.service.config import load_config, name_of
 from canav.service.demo import config_for_run, sensor_frames
 from canav.service.replay import format_candump
 
@@ -103,8 +104,11 @@ def candump(path: Path, filters: str = ""):
                             stderr=subprocess.DEVNULL)
 
 
-# the IMU's ARI and ACCS (source 0x80) and our 129025 (source 0x90), any priority
-SCORE_FILTER = ",00F02A80:03FFFFFF,00F02D80:03FFFFFF,01F80190:03FFFFFF"
+# the IMU's ARI and ACCS (source 0x80), 129025 and address claims (60928) from any source,
+# any priority. The flood's random identifiers can carry a claim of canav's address with a
+# lower NAME; canav then rightly moves to another address, so the test follows canav's own
+# claims (those carrying its NAME) to know which source is canav at each moment
+SCORE_FILTER = ",00F02A80:03FFFFFF,00F02D80:03FFFFFF,01F80100:03FFFF00,00EE0000:03FF0000"
 
 
 def read_capture(path: Path):
@@ -174,16 +178,22 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
     # its frames in late bursts, so their receive stamps are not the sensor's times; what
     # the flood must not do to canav is stop its output, checked below.
     c = IDX.codec(J.PGN_POSITION_RAPID)
-    err, flood_t = [], []
+    our_name = name_of(load_config(cfg).node)
+    err, flood_t, addresses = [], [], [ADDR]
     t_cause = None
     for m in capture:
         aid = m.arbitration_id
         key = (aid, bytes(m.data))
+        if J.pgn_of(aid) == J.PGN_ADDRESS_CLAIMED:
+            if len(m.data) == 8 and int.from_bytes(m.data, "little") == our_name:
+                if J.source_of(aid) != addresses[-1]:
+                    addresses.append(J.source_of(aid))
+            continue
         if J.pgn_of(aid) in (J.PGN_ARI, J.PGN_ACCS) and J.source_of(aid) == 0x80:
             ts = sim_times.get(key)           # None: not unique, do not score its output
             t_cause = None if ts is None else (ts, m.timestamp)
             continue
-        if J.pgn_of(aid) != J.PGN_POSITION_RAPID or J.source_of(aid) != ADDR or t_cause is None:
+        if J.pgn_of(aid) != J.PGN_POSITION_RAPID or J.source_of(aid) != addresses[-1] or t_cause is None:
             continue
         v = c.decode(m.data, si=True)
         if v["Latitude"] is None:
@@ -196,7 +206,7 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
         e = geodetic_difference_ned(v["Latitude"], v["Longitude"], 0.0, float(tr.lat), float(tr.lon), 0.0)
         err.append(math.hypot(e[0], e[1]))
     err = np.array(err)
-    assert len(err) > 100, d.log()[-3000:]
+    assert len(err) > 100, (addresses, d.log()[-3000:])
     assert np.percentile(err, 95) < 0.05
     # output during the flood (sim time ~30..35 s) continues
     during = [t for t in flood_t if 31.0 <= t <= 34.0]
