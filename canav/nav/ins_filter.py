@@ -273,22 +273,22 @@ def discretise(F: np.ndarray, qc_diag: np.ndarray, dt: float, tau_markov: float)
     Phi = eye + A @ (eye + 0.5 * A @ (eye + A / 3.0))
     e = math.exp(-dt / tau_markov)
     Phi[12, 12] = Phi[13, 13] = Phi[14, 14] = e
-    # Q_k = int_0^dt e^(F s) Qc e^(F^T s) ds = sum_m dt^(m+1)/(m+1)! sum_j C(m,j) F^j Qc F^T^(m-j),
-    # to m = 4 (fifth order in dt): the position rows are reached by the attitude
-    # noise only through F^2 (phi -> dv -> dr), so their g^2 N_g^2 terms are
-    # dt^4/8 (velocity-position) and dt^5/20 (position-position), 0.4 % and
-    # 0.25 % of those entries at 10 Hz with a 0.015 deg/s/sqrt(Hz) gyro
-    B = F * qc_diag                     # F Qc
-    FB = F @ B                          # F^2 Qc
-    BFt = B @ F.T                       # F Qc F^T
-    FFB = F @ FB                        # F^3 Qc
-    FBFt = FB @ F.T                     # F^2 Qc F^T
-    F4B = F @ FFB                       # F^4 Qc
-    F3BFt = FFB @ F.T                   # F^3 Qc F^T
-    F2BF2t = FBFt @ F.T                 # F^2 Qc F^T^2
-    Qd = ((B + B.T) * (0.5 * dt * dt) + (FB + FB.T + 2.0 * BFt) * (dt ** 3 / 6.0)
-          + (FFB + FFB.T + 3.0 * (FBFt + FBFt.T)) * (dt ** 4 / 24.0)
-          + (F4B + F4B.T + 4.0 * (F3BFt + F3BFt.T) + 6.0 * F2BF2t) * (dt ** 5 / 120.0))
+    # Q_k = int_0^dt e^(F s) Qc e^(F^T s) ds = sum_m dt^(m+1)/(m+1)! M_m, to m = 4 (fifth
+    # order in dt), with M_0 = Qc and M_m = F M_(m-1) + M_(m-1) F^T, the m-th derivative
+    # of e^(F s) Qc e^(F^T s) at s = 0 (= sum_j C(m,j) F^j Qc F^T^(m-j)); M is symmetric,
+    # so M F^T = (F M)^T and each order costs one product. The position rows are
+    # reached by the attitude noise only through F^2 (phi -> dv -> dr), so their
+    # g^2 N_g^2 terms are dt^4/8 (velocity-position) and dt^5/20 (position-position),
+    # 0.4 % and 0.25 % of those entries at 10 Hz with a 0.015 deg/s/sqrt(Hz) gyro
+    G = F * qc_diag                     # F M_0 (M_0 = diag(qc))
+    M = G + G.T                         # M_1
+    Qd = M * (0.5 * dt * dt)
+    c = 0.5 * dt * dt
+    for m in (2, 3, 4):
+        G = F @ M
+        M = G + G.T
+        c *= dt / (m + 1)
+        Qd += M * c
     Qd.flat[::n + 1] += qc_diag * dt
     return Phi, Qd
 

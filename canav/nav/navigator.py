@@ -169,7 +169,7 @@ class Navigator:
         self.stats = {k: 0 for k in ("imu", "imu_bad", "imu_skipped", "time_jumps", "gnss", "gnss_used",
                                      "gnss_rejected", "gnss_stale", "shifts", "attitude_used", "nhc_used",
                                      "nhc_rejected", "speed_used", "speed_rejected", "zupt", "cov_repairs",
-                                     "gnss_duplicate", "imu_bridged")}
+                                     "gnss_duplicate", "imu_bridged", "gnss_extrapolated")}
         self.innovations: list = []
         self.last_position_nis = math.nan
         # sensor corrections (running estimates)
@@ -491,6 +491,12 @@ class Navigator:
             return
         t_now = self.t_last if self.t_last is not None else tm
         if tm > t_now + 1e-9:
+            if tm - t_now <= self._ahead() and len(self.history) >= 2:
+                # a little ahead of the IMU (a receiver of low latency): applied now,
+                # not in the critical path of the next IMU epoch's output
+                self.stats["gnss_extrapolated"] += 1
+                self._apply_fix(f, t_now)
+                return
             if tm - t_now <= c.history_length:
                 self._pending.append(f)
                 while len(self._pending) > 50:
@@ -898,7 +904,7 @@ class Navigator:
         ins = self.ins
         tm = float(f.t_meas)
         self._flush_covariance()
-        past = None if now else self.history.at(tm)
+        past = None if now else self.history.at(tm, self._ahead())
         if past is None:
             if t_now - tm > 1e-6 and not now:
                 lo, hi = self.history.span
@@ -973,6 +979,10 @@ class Navigator:
         res = self.kf.update(z, H, R, None)
         if res.accepted:
             self._feedback(res.dx)
+
+    def _ahead(self) -> float:
+        """How far past the newest IMU sample a fix is applied to the extrapolated state."""
+        return min(self.cfg.future_tolerance, 1.5 * self.dt_nom)
 
     def _reset_gnss_bias(self) -> None:
         if not self.layout.gnss_bias or self.kf is None:

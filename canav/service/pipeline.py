@@ -103,19 +103,30 @@ class FixTimeMapper:
 
 
 class _Schedule:
-    """Due times of one output on sensor time."""
+    """Due times of one output on sensor time. The due time advances by exactly one
+    period per output, so the output keeps its rate. An output is taken at the first
+    epoch at most `early` before its due time: half the IMU epoch interval (at most
+    half the period), set by the pipeline from the epochs it sees. The first due time
+    is an epoch's time plus the period, so an output at the IMU's own rate has its
+    slots centred on the epochs and is sent at every epoch despite the jitter of the
+    receive times. (Taken only at t >= due, every epoch that came a little earlier
+    than the first one skipped its slot: about 2 % of the epochs of a 100 Hz IMU.)"""
 
-    __slots__ = ("period", "due")
+    __slots__ = ("period", "early", "due")
 
     def __init__(self, rate: float) -> None:
         self.period = 1.0 / rate
+        self.early = 0.0
         self.due: float | None = None
+
+    def set_epoch_interval(self, dt: float) -> None:
+        self.early = 0.5 * min(self.period, dt)
 
     def take(self, t: float) -> bool:
         due = self.due
-        if due is None or t >= due or due - t > 2.0 * self.period:   # first, due, or clock went back
-            nxt = (due + self.period) if due is not None and t >= due else t + self.period
-            if nxt <= t:
+        if due is None or t >= due - self.early or due - t > 2.0 * self.period:   # first, due, or clock went back
+            nxt = (due + self.period) if due is not None and t >= due - self.early else t + self.period
+            if nxt <= t:                        # fell behind by a period (slower epochs, a gap)
                 nxt = t + self.period
             self.due = nxt
             return True
@@ -162,6 +173,8 @@ class Pipeline:
         self.encoder = OutputEncoder(cfg.node.preferred_address, priorities=prio)
         r = cfg.outputs.rates
         self._sched = {n: _Schedule(getattr(r, n)) for n in OUTPUT_NAMES if getattr(r, n) > 0}
+        self._dt_epoch: float | None = None     # mean IMU epoch interval (s)
+        self._early_for: float | None = None
         # [lo, hi): sensor times at which no output is due (see _due)
         self._quiet_lo = math.inf
         self._quiet_hi = -math.inf
@@ -322,6 +335,8 @@ class Pipeline:
     def _sample(self, s) -> list[can.Message]:
         if isinstance(s, ImuSample):
             self.stats.imu_epochs += 1
+            if self._t_imu is not None and 0.0 < s.t - self._t_imu < 1.0:
+                self._epoch_interval(s.t - self._t_imu)
             self._t_imu = s.t
             self._silent = False
             sol = self.navigator.imu(s)
@@ -343,11 +358,21 @@ class Pipeline:
             pass    # SSI2 is decoded but not used by the navigator
         return []
 
+    def _epoch_interval(self, dt: float) -> None:
+        """Mean IMU epoch interval; the schedules' `early` follows it (10 % steps)."""
+        m = self._dt_epoch = dt if self._dt_epoch is None else self._dt_epoch + 0.05 * (dt - self._dt_epoch)
+        if self._early_for is None or abs(m - self._early_for) > 0.1 * self._early_for:
+            self._early_for = m
+            for sch in self._sched.values():
+                sch.set_epoch_interval(m)
+            self._quiet_hi = -math.inf
+
     def _due(self, t: float) -> list[str]:
         """Names of the outputs due at t (_Schedule.take of each). Between outputs
         nothing is due: after the schedules were taken, every due time is known
-        and, while min(due) > t >= max(due - 1.5 period), no take() can fire (it
-        fires at t >= due, or when due - t > 2 periods: the clock went back)."""
+        and, while min(due - early) > t >= max(due - 1.5 period), no take() can
+        fire (it fires at t >= due - early, early <= period / 2, or when due - t > 2
+        periods: the clock went back)."""
         if self._quiet_lo <= t < self._quiet_hi:
             return []
         sched = self._sched
@@ -358,8 +383,8 @@ class Pipeline:
             if d is None:
                 hi = -math.inf
                 break
-            if d < hi:
-                hi = d
+            if d - s.early < hi:
+                hi = d - s.early
             d -= 1.5 * s.period
             if d > lo:
                 lo = d

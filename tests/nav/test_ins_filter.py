@@ -106,6 +106,23 @@ def test_discretisation_against_expm_and_van_loan():
     assert np.max(np.abs(Qd - q_vl) / np.maximum(scale, 1e-300)) < 1e-5
 
 
+def test_q_recurrence_equals_the_binomial_series():
+    """discretise builds M_m = F M_(m-1) + M_(m-1) F^T; the series as written in the
+    derivation is sum_j C(m, j) F^j Qc F^T^(m-j): the same to round-off."""
+    c = attitude.euler_to_dcm(-0.1, 0.2, 4.0)
+    F = error_dynamics(LAYOUT, c, np.array([1.5, 0.7, -9.6]), np.array([0.1, -0.05, 0.4]),
+                       np.array([-2.0, 4.0, 0.3]), LAT, H, TAU)
+    qc = noise_density(LAYOUT, ImuNoiseConfig())
+    for dt in (0.01, 0.1, 0.4):
+        _, Qd = discretise(F, qc, dt, TAU)
+        Qc = np.diag(qc)
+        Fp = [np.linalg.matrix_power(F, j) for j in range(5)]
+        ref = sum(dt ** (m + 1) / math.factorial(m + 1)
+                  * sum(math.comb(m, j) * Fp[j] @ Qc @ Fp[m - j].T for j in range(m + 1)) for m in range(5))
+        scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+        assert np.max(np.abs(Qd - ref) / np.maximum(scale, 1e-300)) < 1e-12
+
+
 @settings(max_examples=40, deadline=None)
 @given(roll=st.floats(-0.5, 0.5), pitch=st.floats(-1.2, 1.2), yaw=st.floats(0, 2 * math.pi))
 def test_euler_rows_against_perturbed_dcms(roll, pitch, yaw):

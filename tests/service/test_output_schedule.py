@@ -59,3 +59,25 @@ def test_no_outputs_configured():
     pipe._sched = {}
     pipe._quiet_lo, pipe._quiet_hi = float("inf"), -float("inf")
     assert pipe._due(1.0) == [] and pipe._due(2.0) == []
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_output_at_the_imu_rate_is_sent_at_every_jittered_epoch(seed):
+    """IMU epochs at 100 Hz with receive jitter of +-2 ms: an output at 100 Hz is taken
+    at every epoch, one at 10 Hz at every tenth (never two in one slot, never a slot
+    skipped), and an output at 100 Hz from a 100.5 Hz IMU skips one epoch in 200."""
+    rng = random.Random(seed)
+    ts = [1000.0 + 0.01 * k + rng.uniform(-0.002, 0.002) for k in range(3000)]
+    fast, slow = _Schedule(100.0), _Schedule(10.0)
+    fast.set_epoch_interval(0.01)
+    slow.set_epoch_interval(0.01)
+    took_fast = [fast.take(t) for t in ts]
+    took_slow = [k for k, t in enumerate(ts) if slow.take(t)]
+    assert all(took_fast)
+    assert len(took_slow) == 300
+    assert set(b - a for a, b in zip(took_slow, took_slow[1:])) == {10}
+    drift = _Schedule(100.0)
+    drift.set_epoch_interval(1 / 100.5)
+    ts = [1000.0 + k / 100.5 + rng.uniform(-0.002, 0.002) for k in range(4020)]
+    n = sum(drift.take(t) for t in ts)
+    assert abs(n - 4000) <= 2
