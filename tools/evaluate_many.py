@@ -162,7 +162,6 @@ def main(argv=None) -> int:
         errs, s = _evaluate("outage60", seeds, a.jobs)
         summaries["outage60"] = s
         print("outage60: 60 s outage, reported sigma covers the error")
-        n = s["outage_nees_h"]["n"]
         # the mean NEES of the outage samples inside the chi-square(2) 95 % interval of a
         # mean of (independent outages x 2 dof): errors within an outage are correlated,
         # so the number of outages is the number of independent draws

@@ -179,7 +179,7 @@ def case_outage30(seeds, quick=False, wheel_speed=True) -> list[Figure]:
     name = "outage30" if wheel_speed else "outage30-nhc"
     full = "outage30" if wheel_speed else "outage30-nows"
     qkw = dict(outages=(((1, 0.1), 30.0),), pass_speeds=(3.0,), wheel_speed=wheel_speed)
-    max_nav, max_cp, heading, ends, dr_ok, n_in = [], [], [], [], [], 0
+    max_nav, max_cp, heading, dr_ok, n_in = [], [], [], [], 0
     for seed in seeds:
         nr = navigate(_duration_after(_cfg(quick, full, qkw, seed), 15.0))
         e = nr.errs

@@ -324,7 +324,7 @@ def summarise(errs: list[RunErrors]) -> dict:
     kinds: dict[str, list] = {}
     for e in errs:
         for row in e.innovations:
-            t, kind, nis, dof = row[0], row[1], row[2], row[3]
+            kind, nis, dof = row[1], row[2], row[3]
             if nis is not None and math.isfinite(nis) and dof:
                 kinds.setdefault((kind, int(dof)), []).append(float(nis))
     s["nis"] = {f"{k}({d})": M.consistency(v, d).to_dict() for (k, d), v in sorted(kinds.items())}

@@ -64,6 +64,26 @@ def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     ])
 
 
+def qmul(p: tuple, q: tuple) -> tuple:
+    """quat_multiply on tuples of Python floats (the per-sample paths: a 4-array
+    costs more than its arithmetic)."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)
+
+
+def qnorm(q: tuple) -> tuple:
+    """quat_normalise on a tuple of Python floats (scalar part >= 0)."""
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0:
+        n = -n
+    return (w / n, x / n, y / n, z / n)
+
+
 def quat_conj(q: np.ndarray) -> np.ndarray:
     return np.array([q[0], -q[1], -q[2], -q[3]])
 

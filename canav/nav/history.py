@@ -19,22 +19,7 @@ import math
 from bisect import bisect_left
 from collections import deque
 
-
-def _qmul(p, q):
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw)
-
-
-def _qnorm(q):
-    w, x, y, z = q
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if w < 0:
-        n = -n
-    return (w / n, x / n, y / n, z / n)
+from canav.nav.attitude import qmul as _qmul, qnorm as _qnorm
 
 
 class StateHistory:

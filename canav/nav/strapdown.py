@@ -223,7 +223,7 @@ class Strapdown:
             an = math.sqrt(a2)
             bw, bs = math.cos(0.5 * an), math.sin(0.5 * an) / an
         bx, by, bz = bs * ax, bs * ay, bs * az
-        # q * qb
+        # q * qb (attitude.qmul and qnorm, inlined: this runs at the IMU rate)
         w1 = w0 * bw - x0 * bx - y0 * by - z0 * bz
         x1 = w0 * bx + x0 * bw + y0 * bz - z0 * by
         y1 = w0 * by - x0 * bz + y0 * bw + z0 * bx
@@ -287,16 +287,8 @@ class Strapdown:
         else:
             an = math.sqrt(a2)
             cw, cs = math.cos(0.5 * an), math.sin(0.5 * an) / an
-        cx, cy, cz = cs * px, cs * py, cs * pz
-        w0, x0, y0, z0 = self.q0, self.q1, self.q2, self.q3
-        w1 = cw * w0 - cx * x0 - cy * y0 - cz * z0
-        x1 = cw * x0 + cx * w0 + cy * z0 - cz * y0
-        y1 = cw * y0 - cx * z0 + cy * w0 + cz * x0
-        z1 = cw * z0 + cx * y0 - cy * x0 + cz * w0
-        nrm = 1.0 / math.sqrt(w1 * w1 + x1 * x1 + y1 * y1 + z1 * z1)
-        if w1 < 0.0:
-            nrm = -nrm
-        self.q0, self.q1, self.q2, self.q3 = w1 * nrm, x1 * nrm, y1 * nrm, z1 * nrm
+        self.q0, self.q1, self.q2, self.q3 = attitude.qnorm(attitude.qmul(
+            (cw, cs * px, cs * py, cs * pz), (self.q0, self.q1, self.q2, self.q3)))
         self.vn -= float(dv[0])
         self.ve -= float(dv[1])
         self.vd -= float(dv[2])

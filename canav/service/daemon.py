@@ -300,7 +300,10 @@ class Daemon:
             return
         if self.recorder is not None:
             self.recorder.write(msg)
-        self._send(self.pipeline.process(msg))
+        p = self.pipeline
+        self._send(p.process(msg, split=True))   # the navigation outputs first,
+        if p.unfinished:
+            self._send(p.finish())               # then guidance and the slower outputs
 
     def _send(self, frames: list[can.Message]) -> None:
         if not frames:

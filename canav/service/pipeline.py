@@ -54,6 +54,9 @@ INPUT_PGNS = (J.PGN_ARI, J.PGN_ACCS, J.PGN_SSI2, J.PGN_POSITION_RAPID, J.PGN_COG
               J.PGN_GUIDANCE_MACHINE_STATUS, J.PGN_ADDRESS_CLAIMED, J.PGN_REQUEST)
 
 _GUIDANCE_OUTPUTS = frozenset(("cross_track", "guidance_command", "status"))
+# outputs at up to the IMU rate that need nothing but the solution: encoded and sent
+# first, before guidance and the slower outputs of the epoch (Pipeline.finish)
+_FIRST_OUTPUTS = frozenset(("position_rapid", "heading", "rate_of_turn"))
 TIME_JUMP_BACK = 0.5      # s: a frame this much older than the newest one is a jump backwards
 TIME_JUMP_FORWARD = 5.0   # s: a gap this long between consecutive frames is a jump forwards
 
@@ -182,6 +185,7 @@ class Pipeline:
         self.started = False
         self.last_solution: NavSolution | None = None
         self.last_guidance: GuidanceSolution | None = None
+        self._rest: tuple | None = None     # (solution, t, outputs, guidance due) of the epoch, for finish()
         self._t_newest: float | None = None
         self._t_imu: float | None = None
         self._t_gnss: float | None = None
@@ -204,7 +208,12 @@ class Pipeline:
         self.stats.sent += len(out)
         return out
 
-    def process(self, msg: can.Message) -> list[can.Message]:
+    def process(self, msg: can.Message, split: bool = False) -> list[can.Message]:
+        """The frames to send for one received frame. An IMU epoch's frames come in
+        two parts: the navigation outputs first, then guidance and the slower
+        outputs (finish()). With split=False (replay) both are returned; the daemon
+        passes split=True, sends the first part, then calls finish() at once: the
+        same work in the same order, the position frame sent before the rest."""
         st = self.stats
         st.frames += 1
         t = float(msg.timestamp)
@@ -240,7 +249,27 @@ class Pipeline:
             samples = self.decoder.flush(t) + samples
         for smp in samples:
             out += self._sample(smp)
+        if not split and self._rest is not None:
+            out += self.finish()
         return out
+
+    @property
+    def unfinished(self) -> bool:
+        """An epoch's second part is waiting for finish()."""
+        return self._rest is not None
+
+    def finish(self) -> list[can.Message]:
+        """The second part of the last IMU epoch's frames: guidance (when an output
+        that carries it is due) and the outputs other than position, heading and
+        rate of turn."""
+        rest = self._rest
+        if rest is None:
+            return []
+        self._rest = None
+        sol, t, names, guide = rest
+        if guide:
+            self.last_guidance = self.guidance.update(sol)
+        return self._encode(names, sol, t) if names else []
 
     def tick(self, now: float) -> list[can.Message]:
         """Timers on the receive clock: claim, half epochs, silence."""
@@ -260,6 +289,8 @@ class Pipeline:
                 self.stats.silence_events += 1
             sol = NavSolution(t=now, state=NavState.INVALID, flags=NavFlag.IMU_SILENT)
             out += self._emit(sol, now)
+        if self._rest is not None:
+            out += self.finish()
         return out
 
     @property
@@ -392,22 +423,31 @@ class Pipeline:
         return due
 
     def _emit(self, sol: NavSolution, t: float) -> list[can.Message]:
+        # an earlier epoch of this frame still unfinished: its frames come first
+        out = self.finish() if self._rest is not None else []
         due = self._due(t)
-        # guidance runs when an output that carries it is due (its own rate), not on every epoch
-        if self.last_guidance is None or (due and not _GUIDANCE_OUTPUTS.isdisjoint(due)):
-            self.last_guidance = self.guidance.update(sol)
-        g = self.last_guidance
         self.last_solution = sol
         if sol.valid:
             self.stats.solutions_valid += 1
-        if not due:
-            return []
-        if not self.claimer.can_send:
+        # guidance runs when an output that carries it is due (its own rate), not on
+        # every epoch; in finish(), after the first part is out
+        guide = self.last_guidance is None or (due and not _GUIDANCE_OUTPUTS.isdisjoint(due))
+        if due and not self.claimer.can_send:
             self.stats.suppressed_unclaimed += len(due)
-            return []
+            due = []
+        first = [n for n in due if n in _FIRST_OUTPUTS]
+        rest = [n for n in due if n not in _FIRST_OUTPUTS]
+        if rest or guide:
+            self._rest = (sol, t, rest, guide)
+        if first:
+            out += self._encode(first, sol, t)
+        return out
+
+    def _encode(self, names: list[str], sol: NavSolution, t: float) -> list[can.Message]:
         enc = self.encoder
+        g = self.last_guidance
         out: list[can.Message] = []
-        for name in due:
+        for name in names:
             if name == "position_rapid":
                 out += enc.position_rapid(sol)
             elif name == "heading":

@@ -188,7 +188,6 @@ COLUMNS = ("t", "north", "east", "xte_true", "along", "xte_est", "xte_unc", "rol
 def run_closed_loop(cfg: ClosedLoopConfig | None = None) -> ClosedLoopResult:
     cfg = cfg or ClosedLoopConfig()
     r = _Run(cfg)
-    dt = 1.0 / cfg.control_rate
     order = _order(cfg)
     if sorted(order) != sorted(set(order)) or len(order) < 1:
         raise ValueError(f"pass order {order} must list distinct swaths")

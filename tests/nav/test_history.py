@@ -6,7 +6,6 @@ analytic motion: constant velocity and a constant rate about a fixed axis."""
 import math
 
 import numpy as np
-import pytest
 
 from canav.nav.history import StateHistory
 

@@ -13,6 +13,7 @@ from canav.nav import earth
 from canav.nav.navigator import point_position
 from canav.nav.solution import NavFlag, NavState
 from canav.samples import FixMethod, GnssFix, ImuFlag, ImuSample, SpeedSample
+from canav.sim.faults import shift_receive_clock
 
 from nav_helpers import errors, run_nav, sim
 
@@ -225,23 +226,11 @@ def test_zero_velocity_updates_while_stopped():
 
 
 # -------------------------------------------------------------- time and IMU
-def _shift_times(samples, t0, delta):
-    out = []
-    for s in samples:
-        if s.t >= t0:
-            if isinstance(s, GnssFix):
-                s = dataclasses.replace(s, t=s.t + delta, t_meas=s.t_meas + delta)
-            else:
-                s = dataclasses.replace(s, t=s.t + delta)
-        out.append(s)
-    return out
-
-
 @pytest.mark.parametrize("delta", [-1000.0, 50.0])
 def test_receive_clock_jump(delta):
     run = sim("short", duration=135.0)
     t0 = 100.0
-    nav, sols = run_nav(run, _shift_times(run.samples, t0, delta))
+    nav, sols = run_nav(run, shift_receive_clock(run.samples, t0, delta))
     jumped = [s for s in sols if s.flags & NavFlag.TIME_JUMP]
     assert len(jumped) >= 1
     assert nav.stats["time_jumps"] == 1

@@ -59,7 +59,6 @@ def test_straight_line_acceleration_north():
     a = 0.5
     dt = 0.1
     ins = Strapdown(LAT, LON, H, np.zeros(3), attitude.euler_to_quat(0.0, 0.0, 0.0))
-    lat_true = LAT
     for k in range(100):
         tm = (k + 0.5) * dt
         v = np.array([a * tm, 0.0, 0.0])

@@ -22,6 +22,7 @@ from canav.nav.solution import NavFlag, NavState
 from canav.samples import FixMethod, GnssFix, ImuSample, SpeedSample
 
 from canav.nav.navigator import Navigator
+from canav.sim.faults import shift_receive_clock
 
 from robust_helpers import (base_run, imu_times, in_window, nav_config, run_checked, silently_wrong, sim,
                             truth_errors)
@@ -53,19 +54,6 @@ def _recovered(c, tt, err, t0, t1, limit=0.05):
     assert np.nanmax(err[m]) < limit
 
 
-def _shift_clock(samples, t0, delta):
-    """Every receive time from t0 on moved by delta (the receive clock jumped)."""
-    out = []
-    for s in samples:
-        if s.t >= t0:
-            if isinstance(s, GnssFix):
-                s = dataclasses.replace(s, t=s.t + delta, t_meas=s.t_meas + delta)
-            else:
-                s = dataclasses.replace(s, t=s.t + delta)
-        out.append(s)
-    return out
-
-
 # ------------------------------------------------------------------ clock jumps
 @pytest.mark.parametrize("delta", [-0.5, -1.5, 1.0])
 def test_receive_clock_jump_within_the_jump_limit(delta):
@@ -74,7 +62,7 @@ def test_receive_clock_jump_within_the_jump_limit(delta):
     vehicle did not move by |delta| * speed although the clock says so."""
     run = base_run()
     t0 = 60.0
-    samples = _shift_clock(run.samples, t0, delta)
+    samples = shift_receive_clock(run.samples, t0, delta)
     c, tt, err, nees = _check(run, samples, imu_times(run.samples))   # truth at the true times
     # backwards is unambiguous (TIME_JUMP); forwards looks like a gap of the IMU
     # (all frames lost), which is flagged IMU_DEGRADED

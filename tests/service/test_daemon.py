@@ -69,7 +69,6 @@ def test_kernel_filters_match_only_inputs():
 def test_subprocess_ready_status_watchdog_sighup_sigterm(tmp_path, notify_socket):
     path, s = notify_socket
     cfg = tmp_path / "canav.yaml"
-    line = tmp_path / "line.yaml"
     cfg.write_text(yaml.safe_dump({
         "bus": {"interface": "virtual", "channel": "daemon-subprocess"},
         "guidance": {"line": {"type": "ab", "name": "first", "a": [52.0, 10.0], "b": [52.001, 10.0]}},

@@ -170,3 +170,28 @@ def test_second_node_sending_as_the_imu_is_locked_out_and_reported(short_run, sh
     early = [b for t, b in status if t < t_rogue - 0.5]
     assert late and all(b & int(StatusFault.INPUT_ERRORS) for b in late)
     assert early and not any(b & int(StatusFault.INPUT_ERRORS) for b in early)
+
+
+def test_split_epochs_give_the_same_frames_with_the_navigation_outputs_first(short_frames, run_config):
+    """The daemon takes an epoch's frames in two parts (process(split=True), then
+    finish()); replay takes them whole. Same frames, same order; and in every epoch
+    the position frame comes before guidance's cross-track and the status."""
+    cfg = run_config(outputs={"rates": {"position_rapid": 10.0, "cross_track": 10.0, "status": 10.0}})
+    whole, parts = Pipeline(cfg), Pipeline(run_config(outputs={"rates": {
+        "position_rapid": 10.0, "cross_track": 10.0, "status": 10.0}}))
+    a, b = [], []
+    firsts = 0
+    for m in short_frames[:6000]:
+        a += whole.process(m)
+        first = parts.process(m, split=True)
+        rest = parts.finish() if parts.unfinished else []
+        assert not parts.unfinished
+        pgns_first = [J.pgn_of(x.arbitration_id) for x in first]
+        pgns_rest = [J.pgn_of(x.arbitration_id) for x in rest]
+        assert J.PGN_POSITION_RAPID not in pgns_rest
+        if J.PGN_POSITION_RAPID in pgns_first and J.PGN_CROSS_TRACK in pgns_rest:
+            firsts += 1
+        b += first + rest
+    assert firsts > 100
+    assert [(x.timestamp, x.arbitration_id, bytes(x.data)) for x in a] == \
+        [(x.timestamp, x.arbitration_id, bytes(x.data)) for x in b]

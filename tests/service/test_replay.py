@@ -21,7 +21,7 @@ def test_replay_twice_gives_identical_bytes(tmp_path, sensor_log, run_config):
     cfg = run_config()
     a, b = tmp_path / "a.log", tmp_path / "b.log"
     ra = replay(sensor_log, cfg, a, show_progress=False)
-    rb = replay(sensor_log, run_config(), b, show_progress=False)
+    replay(sensor_log, run_config(), b, show_progress=False)
     assert ra.frames_in == 3000 and ra.frames_out > 500
     assert a.read_bytes() == b.read_bytes()
     # every output timestamp is one of the input's (or a log-time tick), in order
