@@ -186,6 +186,9 @@ class Navigator:
         self.t_fix_used = -math.inf     # t_meas of the last fix the INS filter used
         self.fix_method: FixMethod | None = None
         self._pending: deque[GnssFix] = deque()
+        # the covariance interval that ended at this IMU time waits for settle()
+        self._unsettled: float | None = None
+        self._wmean_last = np.zeros(3)
         self._last_g: tuple | None = None
         self._last_a: tuple | None = None
         self._stuck_g = 0
@@ -239,7 +242,30 @@ class Navigator:
         return None
 
     # ================================================================ IMU
+    @property
+    def unsettled(self) -> bool:
+        """The last IMU sample ended a covariance interval whose work waits for settle()."""
+        return self._unsettled is not None
+
+    def settle(self) -> None:
+        """The covariance propagation and the pseudo-measurements (NHC, ZUPT) of the
+        covariance interval that ended at the last IMU sample: done after that
+        sample's solution, by the caller when it has sent the solution (the
+        service) or else at the start of the next imu() or gnss() call, so the
+        results are the same either way."""
+        t = self._unsettled
+        if t is None:
+            return
+        self._unsettled = None
+        if self.ins is None:
+            return
+        # a fix of this sample may have propagated the interval already (_flush_covariance)
+        wmean = self._propagate() if self.ins.acc_dt > 0.0 else self._wmean_last
+        self._pseudo_measurements(t, wmean)
+
     def imu(self, s: ImuSample) -> NavSolution:
+        if self._unsettled is not None:
+            self.settle()
         c = self.cfg
         self.stats["imu"] += 1
         flags = _NF_NONE
@@ -403,10 +429,18 @@ class Navigator:
         if flags & _NF_IMU_DEGRADED and dt > c.max_imu_dt:
             self._gap_inflate(dt)
 
-        # ---- covariance propagation and pseudo-measurements at cov_interval
+        # ---- covariance propagation and pseudo-measurements at cov_interval. With
+        # IMU samples faster than half the interval (100 Hz) they wait until this
+        # sample's solution is out (settle()): the output's critical path at the
+        # interval's end is then the mechanisation alone, and the pseudo-measurement
+        # reaches the output one sample (10 ms) later. At 10 Hz that would be a
+        # whole interval late (heading std +1 % over ten seeds): done here.
         if self.ins.acc_dt >= c.cov_interval - 1e-9:
-            wmean = self._propagate()
-            self._pseudo_measurements(t, wmean)
+            if self.dt_nom < 0.5 * c.cov_interval:
+                self._unsettled = t
+            else:
+                wmean = self._propagate()
+                self._pseudo_measurements(t, wmean)
 
         # ---- GNSS fixes that were waiting for the IMU to reach their time
         while self._pending and self._pending[0].t_meas <= t + 1e-9:
@@ -460,6 +494,8 @@ class Navigator:
     # ================================================================ GNSS
     def gnss(self, f: GnssFix) -> None:
         """A position fix of the antenna (applied at f.t_meas)."""
+        if self._unsettled is not None:
+            self.settle()
         c = self.cfg
         self.stats["gnss"] += 1
         try:
@@ -853,6 +889,7 @@ class Navigator:
             self._flags_event |= _NF_FILTER_RESET
         self._cache = None
         self._fn_mean = fn
+        self._wmean_last = wmean
         return wmean
 
     def _flush_covariance(self) -> None:

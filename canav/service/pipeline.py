@@ -209,11 +209,12 @@ class Pipeline:
         return out
 
     def process(self, msg: can.Message, split: bool = False) -> list[can.Message]:
-        """The frames to send for one received frame. An IMU epoch's frames come in
-        two parts: the navigation outputs first, then guidance and the slower
-        outputs (finish()). With split=False (replay) both are returned; the daemon
-        passes split=True, sends the first part, then calls finish() at once: the
-        same work in the same order, the position frame sent before the rest."""
+        """The frames to send for one received frame. An IMU epoch comes in two
+        parts: the solution and the navigation outputs first, then the navigator's
+        covariance work, guidance and the slower outputs (finish()). With
+        split=False (replay) both are done here; the daemon passes split=True, sends
+        the first part, then calls finish() at once: the same work in the same
+        order, the position frame sent before the rest."""
         st = self.stats
         st.frames += 1
         t = float(msg.timestamp)
@@ -249,19 +250,20 @@ class Pipeline:
             samples = self.decoder.flush(t) + samples
         for smp in samples:
             out += self._sample(smp)
-        if not split and self._rest is not None:
+        if not split and self.unfinished:
             out += self.finish()
         return out
 
     @property
     def unfinished(self) -> bool:
         """An epoch's second part is waiting for finish()."""
-        return self._rest is not None
+        return self._rest is not None or self.navigator.unsettled
 
     def finish(self) -> list[can.Message]:
-        """The second part of the last IMU epoch's frames: guidance (when an output
-        that carries it is due) and the outputs other than position, heading and
-        rate of turn."""
+        """The second part of the last IMU epoch: the navigator's covariance work
+        (Navigator.settle), then guidance (when an output that carries it is due)
+        and the outputs other than position, heading and rate of turn."""
+        self.navigator.settle()
         rest = self._rest
         if rest is None:
             return []
@@ -289,7 +291,7 @@ class Pipeline:
                 self.stats.silence_events += 1
             sol = NavSolution(t=now, state=NavState.INVALID, flags=NavFlag.IMU_SILENT)
             out += self._emit(sol, now)
-        if self._rest is not None:
+        if self.unfinished:
             out += self.finish()
         return out
 
@@ -424,7 +426,7 @@ class Pipeline:
 
     def _emit(self, sol: NavSolution, t: float) -> list[can.Message]:
         # an earlier epoch of this frame still unfinished: its frames come first
-        out = self.finish() if self._rest is not None else []
+        out = self.finish() if self.unfinished else []
         due = self._due(t)
         self.last_solution = sol
         if sol.valid:

@@ -182,3 +182,33 @@ def test_point_covariance_against_monte_carlo():
     mc = np.cov(pts.T)
     pc = point_covariance(s, lever)
     assert np.allclose(pc, mc, atol=3e-5)
+
+
+def test_covariance_work_after_the_solution_gives_the_same_results():
+    """At 100 Hz the covariance propagation and pseudo-measurements of an interval wait
+    until its last sample's solution is out (Navigator.settle): the service calls
+    settle() at once, an offline user leaves it to the next call. Same solutions bit
+    for bit; at 10 Hz the work is done inside imu() (never unsettled)."""
+    from canav.nav.navigator import Navigator
+    from canav.samples import GnssFix
+    from nav_helpers import nav_config
+    run = sim("short", imu_rate=100.0, duration=60.0)
+    lazy, eager = Navigator(nav_config(run)), Navigator(nav_config(run))
+    n_unsettled = n_imu = 0
+    for smp in run.samples:
+        a, b = lazy.feed(smp), eager.feed(smp)
+        if isinstance(smp, ImuSample):
+            n_imu += 1
+            n_unsettled += eager.unsettled
+            eager.settle()
+            assert not eager.unsettled
+            va = np.array([a.t, a.lat, a.lon, a.height, a.roll, a.pitch, a.yaw, *a.vel_ned], dtype=float)
+            vb = np.array([b.t, b.lat, b.lon, b.height, b.roll, b.pitch, b.yaw, *b.vel_ned], dtype=float)
+            assert a.state == b.state and np.array_equal(va, vb, equal_nan=True)
+        elif isinstance(smp, GnssFix):
+            assert not lazy.unsettled      # a fix settles first
+    assert 100 < n_unsettled < 0.1 * n_imu      # at most one sample in ten ends an interval
+    slow = Navigator(nav_config(sim("short", duration=60.0)))
+    for smp in sim("short", duration=60.0).samples:
+        slow.feed(smp)
+        assert not slow.unsettled
