@@ -102,10 +102,6 @@ class NavConfig:
     max_imu_dt: float = 0.5         # s, a larger step between IMU samples is a gap (TIME_JUMP)
     time_jump_limit: float = 2.0    # s, backwards by more than this re-bases the clock
     history_length: float = 1.5     # s of past INS states kept for latency compensation
-    # a fix at most this far (and at most 1.5 IMU periods) ahead of the newest IMU
-    # sample is applied when it arrives, at the INS state extrapolated to its time;
-    # further ahead it waits until the IMU reaches its time (docs/nav-ins.md)
-    future_tolerance: float = 0.02  # s
     gnss_gap: float = 0.5           # s without a used fix -> COASTING
     coast_limit: float = 40.0       # s of coasting -> INVALID (COAST_LIMIT)
     imu_fault_limit: float = 1.0    # s of unusable IMU data -> INVALID

@@ -79,16 +79,10 @@ class StateHistory:
             q = _qnorm(_qmul(_qmul(self._tot_q, inv), s[6:10]))
         return lin + tuple(q)
 
-    def at(self, t: float, ahead: float = 0.0) -> tuple | None:
+    def at(self, t: float) -> tuple | None:
         """State at time t by linear interpolation (quaternion: normalised lerp),
-        with the corrections made since; None when t lies outside the buffer.
-        Up to `ahead` seconds past the newest state, the last two states are
-        extrapolated linearly (constant velocity and rate of the last step;
-        the position error is a t^2 / 2 of the acceleration a over the
-        extrapolated time t: 25 um for 0.5 m/s^2 over 10 ms)."""
+        with the corrections made since; None when t lies outside the buffer."""
         ts = self._t
-        if ts and ts[-1] + 1e-9 < t <= ts[-1] + ahead and len(ts) >= 2:
-            return self._extrapolate(t)
         if not ts or t < ts[0] - 1e-9 or t > ts[-1] + 1e-9:
             return None
         i = bisect_left(ts, t - 1e-9)
@@ -105,17 +99,4 @@ class StateHistory:
         sign = 1.0 if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -1.0
         q = _qnorm((w0 + a * (sign * w1 - w0), x0 + a * (sign * x1 - x0),
                     y0 + a * (sign * y1 - y0), z0 + a * (sign * z1 - z0)))
-        return out + q
-
-    def _extrapolate(self, t: float) -> tuple:
-        ts = self._t
-        t0, t1 = ts[-2], ts[-1]
-        a = (t - t1) / (t1 - t0)
-        s0, s1 = self._corrected(len(ts) - 2), self._corrected(len(ts) - 1)
-        out = tuple(s1[k] + a * (s1[k] - s0[k]) for k in range(6))
-        w0, x0, y0, z0 = s0[6:10]
-        w1, x1, y1, z1 = s1[6:10]
-        sign = 1.0 if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -1.0
-        q = _qnorm((w1 + a * (w1 - sign * w0), x1 + a * (x1 - sign * x0),
-                    y1 + a * (y1 - sign * y0), z1 + a * (z1 - sign * z0)))
         return out + q

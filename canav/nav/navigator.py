@@ -169,7 +169,7 @@ class Navigator:
         self.stats = {k: 0 for k in ("imu", "imu_bad", "imu_skipped", "time_jumps", "gnss", "gnss_used",
                                      "gnss_rejected", "gnss_stale", "shifts", "attitude_used", "nhc_used",
                                      "nhc_rejected", "speed_used", "speed_rejected", "zupt", "cov_repairs",
-                                     "gnss_duplicate", "imu_bridged", "gnss_extrapolated")}
+                                     "gnss_duplicate", "imu_bridged")}
         self.innovations: list = []
         self.last_position_nis = math.nan
         # sensor corrections (running estimates)
@@ -186,9 +186,8 @@ class Navigator:
         self.t_fix_used = -math.inf     # t_meas of the last fix the INS filter used
         self.fix_method: FixMethod | None = None
         self._pending: deque[GnssFix] = deque()
-        # the covariance interval that ended at this IMU time waits for settle()
+        # the IMU time whose measurement work waits for settle() (100 Hz)
         self._unsettled: float | None = None
-        self._wmean_last = np.zeros(3)
         self._last_g: tuple | None = None
         self._last_a: tuple | None = None
         self._stuck_g = 0
@@ -244,24 +243,41 @@ class Navigator:
     # ================================================================ IMU
     @property
     def unsettled(self) -> bool:
-        """The last IMU sample ended a covariance interval whose work waits for settle()."""
+        """The last IMU sample's measurement work waits for settle()."""
         return self._unsettled is not None
 
+    @property
+    def _after_solution(self) -> bool:
+        """IMU samples faster than half the covariance interval (100 Hz): the
+        measurement work of a sample follows its solution (settle())."""
+        return self.dt_nom < 0.5 * self.cfg.cov_interval
+
     def settle(self) -> None:
-        """The covariance propagation and the pseudo-measurements (NHC, ZUPT) of the
-        covariance interval that ended at the last IMU sample: done after that
-        sample's solution, by the caller when it has sent the solution (the
-        service) or else at the start of the next imu() or gnss() call, so the
-        results are the same either way."""
+        """The measurement work of the last IMU sample at 100 Hz (covariance
+        propagation, NHC and ZUPT, the fixes that were waiting for the IMU to
+        reach their time, wheel speed), done after that sample's solution: by the
+        caller once it has sent the solution (the service), else at the start of
+        the next imu() or gnss() call, so the results are the same either way."""
         t = self._unsettled
         if t is None:
             return
         self._unsettled = None
-        if self.ins is None:
-            return
-        # a fix of this sample may have propagated the interval already (_flush_covariance)
-        wmean = self._propagate() if self.ins.acc_dt > 0.0 else self._wmean_last
-        self._pseudo_measurements(t, wmean)
+        if self.ins is not None:
+            self._measurements(t)
+
+    def _measurements(self, t: float) -> None:
+        c = self.cfg
+        # ---- covariance propagation and pseudo-measurements at cov_interval
+        if self.ins.acc_dt >= c.cov_interval - 1e-9:
+            wmean = self._propagate()
+            self._pseudo_measurements(t, wmean)
+        # ---- GNSS fixes that were waiting for the IMU to reach their time
+        while self._pending and self._pending[0].t_meas <= t + 1e-9:
+            self._apply_fix(self._pending.popleft(), t)
+        # ---- speed
+        sp = self._speed
+        if sp is not None and c.use_speed and t >= self._speed_next_t and t - sp.t <= c.speed_timeout:
+            self._speed_update(sp, t)
 
     def imu(self, s: ImuSample) -> NavSolution:
         if self._unsettled is not None:
@@ -429,27 +445,15 @@ class Navigator:
         if flags & _NF_IMU_DEGRADED and dt > c.max_imu_dt:
             self._gap_inflate(dt)
 
-        # ---- covariance propagation and pseudo-measurements at cov_interval. With
-        # IMU samples faster than half the interval (100 Hz) they wait until this
-        # sample's solution is out (settle()): the output's critical path at the
-        # interval's end is then the mechanisation alone, and the pseudo-measurement
+        # ---- measurements. At 100 Hz they follow this sample's solution (settle()):
+        # the output's critical path is the mechanisation alone, and a measurement
         # reaches the output one sample (10 ms) later. At 10 Hz that would be a
-        # whole interval late (heading std +1 % over ten seeds): done here.
-        if self.ins.acc_dt >= c.cov_interval - 1e-9:
-            if self.dt_nom < 0.5 * c.cov_interval:
-                self._unsettled = t
-            else:
-                wmean = self._propagate()
-                self._pseudo_measurements(t, wmean)
-
-        # ---- GNSS fixes that were waiting for the IMU to reach their time
-        while self._pending and self._pending[0].t_meas <= t + 1e-9:
-            self._apply_fix(self._pending.popleft(), t)
-
-        # ---- speed
-        sp = self._speed
-        if sp is not None and c.use_speed and t >= self._speed_next_t and t - sp.t <= c.speed_timeout:
-            self._speed_update(sp, t)
+        # whole interval late (heading std +1 % over ten seeds with NHC alone):
+        # done here, before the solution.
+        if self._after_solution:
+            self._unsettled = t
+        else:
+            self._measurements(t)
 
         return self._solution(t, flags)
 
@@ -526,17 +530,11 @@ class Navigator:
             self._init_heading(f)
             return
         t_now = self.t_last if self.t_last is not None else tm
-        if tm > t_now + 1e-9:
-            if tm - t_now <= self._ahead() and len(self.history) >= 2:
-                # a little ahead of the IMU (a receiver of low latency): applied now,
-                # not in the critical path of the next IMU epoch's output
-                self.stats["gnss_extrapolated"] += 1
-                self._apply_fix(f, t_now)
-                return
+        if tm > t_now + 1e-9 or self._after_solution:
             if tm - t_now <= c.history_length:
-                self._pending.append(f)
-                while len(self._pending) > 50:
-                    self._pending.popleft()
+                # ahead of the IMU: waits until the IMU reaches its time; at 100 Hz
+                # also a fix of the past waits, for the next sample's settle()
+                self._queue_fix(f)
                 return
             # far ahead of the IMU (IMU silent, or the clocks disagree): no INS
             # state exists for it; not used by the INS (counted), but the 12-state
@@ -889,7 +887,6 @@ class Navigator:
             self._flags_event |= _NF_FILTER_RESET
         self._cache = None
         self._fn_mean = fn
-        self._wmean_last = wmean
         return wmean
 
     def _flush_covariance(self) -> None:
@@ -941,7 +938,7 @@ class Navigator:
         ins = self.ins
         tm = float(f.t_meas)
         self._flush_covariance()
-        past = None if now else self.history.at(tm, self._ahead())
+        past = None if now else self.history.at(tm)
         if past is None:
             if t_now - tm > 1e-6 and not now:
                 lo, hi = self.history.span
@@ -1017,9 +1014,16 @@ class Navigator:
         if res.accepted:
             self._feedback(res.dx)
 
-    def _ahead(self) -> float:
-        """How far past the newest IMU sample a fix is applied to the extrapolated state."""
-        return min(self.cfg.future_tolerance, 1.5 * self.dt_nom)
+    def _queue_fix(self, f: GnssFix) -> None:
+        """Into the fixes waiting for the IMU, in t_meas order (at most 50)."""
+        p = self._pending
+        p.append(f)
+        if len(p) > 1 and p[-2].t_meas > f.t_meas:
+            ordered = sorted(p, key=lambda x: x.t_meas)
+            p.clear()
+            p.extend(ordered)
+        while len(p) > 50:
+            p.popleft()
 
     def _reset_gnss_bias(self) -> None:
         if not self.layout.gnss_bias or self.kf is None:

@@ -113,39 +113,6 @@ def test_hundred_hz_imu():
     assert e["yaw_rate"].std() < 0.1 * DEG
 
 
-def test_fix_a_little_ahead_of_the_imu_is_applied_on_arrival():
-    """At 100 Hz a low-latency fix arrives before the IMU reaches its time. It is applied
-    at once to the INS state extrapolated to its time (not in the next IMU epoch's output
-    path); the result agrees with waiting for the IMU (future_tolerance 0) to within the
-    filter's own uncertainty, and is as accurate against the truth."""
-    from canav.samples import GnssFix
-    run = sim("short", imu_rate=100.0, duration=130.0)
-    nav, sols = run_nav(run)
-    wait, sols_w = run_nav(run, future_tolerance=0.0)
-    # independently of the navigator: fixes of the navigating time whose time is ahead of
-    # the newest IMU sample by at most 1.5 periods when they arrive
-    t_start = next(s.t for s in sols if s.valid)
-    t_imu, ahead = None, 0
-    for smp in run.samples:
-        if isinstance(smp, ImuSample):
-            t_imu = smp.t
-        elif (isinstance(smp, GnssFix) and t_imu is not None and smp.t_meas > t_start
-              and 1e-9 < smp.t_meas - t_imu <= 0.015):
-            ahead += 1
-    assert ahead > 500
-    assert nav.stats["gnss_extrapolated"] == ahead
-    assert wait.stats["gnss_extrapolated"] == 0
-    # the same fixes used; waiting, the run's last fix never sees the IMU reach its time
-    assert 0 <= nav.stats["gnss_used"] - wait.stats["gnss_used"] <= 1
-    t0 = run.pass_times[1][0]
-    d = [math.hypot(*earth.geodetic_difference_ned(a.lat, a.lon, a.height, b.lat, b.lon, b.height)[:2])
-         for a, b in zip(sols, sols_w) if a.valid and b.valid and a.t >= t0]
-    assert max(d) < 0.015
-    e, e_w = errors(run, sols, t_from=t0), errors(run, sols_w, t_from=t0)
-    assert e["horiz"].std() < 1.05 * e_w["horiz"].std()
-    assert e["xtrack"].std() < 1.05 * e_w["xtrack"].std()
-
-
 def _solution_at(roll, pitch, yaw, cov=None, att=None, cross=None):
     s = NavSolution(t=0.0, state=NavState.NAVIGATING, lat=math.radians(-33.9), lon=math.radians(151.2),
                     height=40.0, roll=roll, pitch=pitch, yaw=yaw)
@@ -184,21 +151,22 @@ def test_point_covariance_against_monte_carlo():
     assert np.allclose(pc, mc, atol=3e-5)
 
 
-def test_covariance_work_after_the_solution_gives_the_same_results():
-    """At 100 Hz the covariance propagation and pseudo-measurements of an interval wait
-    until its last sample's solution is out (Navigator.settle): the service calls
-    settle() at once, an offline user leaves it to the next call. Same solutions bit
-    for bit; at 10 Hz the work is done inside imu() (never unsettled)."""
+def test_measurements_after_the_solution_give_the_same_results():
+    """At 100 Hz a sample's measurement work (covariance, NHC, the fixes that reached
+    their time, speed) waits until its solution is out (Navigator.settle): the service
+    calls settle() at once, an offline user leaves it to the next call. Same solutions
+    bit for bit, every fix used; at 10 Hz the work is done inside imu() (never
+    unsettled)."""
     from canav.nav.navigator import Navigator
     from canav.samples import GnssFix
     from nav_helpers import nav_config
     run = sim("short", imu_rate=100.0, duration=60.0)
     lazy, eager = Navigator(nav_config(run)), Navigator(nav_config(run))
-    n_unsettled = n_imu = 0
+    n_unsettled = n_ins = 0
     for smp in run.samples:
         a, b = lazy.feed(smp), eager.feed(smp)
         if isinstance(smp, ImuSample):
-            n_imu += 1
+            n_ins += eager.ins is not None
             n_unsettled += eager.unsettled
             eager.settle()
             assert not eager.unsettled
@@ -207,7 +175,8 @@ def test_covariance_work_after_the_solution_gives_the_same_results():
             assert a.state == b.state and np.array_equal(va, vb, equal_nan=True)
         elif isinstance(smp, GnssFix):
             assert not lazy.unsettled      # a fix settles first
-    assert 100 < n_unsettled < 0.1 * n_imu      # at most one sample in ten ends an interval
+    assert n_ins > 3000 and n_unsettled >= n_ins - 1       # every sample of the INS
+    assert eager.stats["gnss_used"] == lazy.stats["gnss_used"] > 0.9 * n_ins / 10
     slow = Navigator(nav_config(sim("short", duration=60.0)))
     for smp in sim("short", duration=60.0).samples:
         slow.feed(smp)
