@@ -290,7 +290,10 @@ class Navigator:
             self.stats["imu_skipped"] += 1
             return self._repeat(_NF_IMU_FAULT)
 
-        # ---- time step
+        # ---- time step; a gap: more than 5 sample intervals (50 ms at 100 Hz), at
+        # most max_imu_dt (a clock stepping forwards looks the same: flagged and
+        # the covariance opened either way)
+        gap = min(c.max_imu_dt, max(5.0 * self.dt_nom, 0.05))
         if self.t_last is None:
             dt = None
         else:
@@ -321,7 +324,7 @@ class Navigator:
                     self._rebase(t, forward=True, gap=dt)
                     dt = self.dt_nom
                     flags |= _NF_TIME_JUMP
-            elif dt > c.max_imu_dt:
+            elif dt > gap:
                 flags |= _NF_IMU_DEGRADED     # a gap: integrated over, covariance inflated
             else:
                 self.dt_nom += 0.05 * (dt - self.dt_nom)
@@ -411,7 +414,7 @@ class Navigator:
             self.ins.reset_history()
         if usable:
             self._last_good = (w, f)
-            if dt <= c.max_imu_dt:
+            if dt <= gap:
                 self._w_out = self.rate_est.update(t, dt, w)
             else:
                 self.rate_est.reset()
@@ -442,7 +445,7 @@ class Navigator:
             self.detector.reset()
             self._det_active = False
             self._stationary = False
-        if flags & _NF_IMU_DEGRADED and dt > c.max_imu_dt:
+        if flags & _NF_IMU_DEGRADED and dt > gap:
             self._gap_inflate(dt)
 
         # ---- measurements. At 100 Hz they follow this sample's solution (settle()):

@@ -68,18 +68,28 @@ class FixTimeMapper:
     is clock offset + latency. Its minimum over `window` seconds is taken as
     clock offset + `floor` (the receiver's smallest latency), so
     t_meas = t_receive - (d - min(d) + floor). An apparent latency above
-    `max_latency` means the receive clock stepped: the estimate restarts.
+    `max_latency`, or above `step` for `step_count` fixes in a row, means the
+    receive clock stepped (an NTP step of the host clock, say): the estimate
+    restarts. (A receiver's latency varies by tens of milliseconds, not by a
+    quarter of a second for half a second on end; without the second rule, a
+    forward step under `max_latency` was taken for latency until it left the
+    window, and the fixes compared with the INS that far in the past.)
     """
 
-    def __init__(self, window: float = 60.0, floor: float = 0.0, max_latency: float = 1.0) -> None:
+    def __init__(self, window: float = 60.0, floor: float = 0.0, max_latency: float = 1.0,
+                 step: float = 0.25, step_count: int = 5) -> None:
         self.window = window
         self.floor = floor
         self.max_latency = max_latency
+        self.step = step
+        self.step_count = step_count
         self._dq: deque[tuple[float, float]] = deque()   # (t_receive, d), d increasing
+        self._high = 0                                    # fixes in a row with latency > step
         self.restarts = 0
 
     def reset(self) -> None:
         self._dq.clear()
+        self._high = 0
 
     @property
     def offset(self) -> float | None:
@@ -102,6 +112,16 @@ class FixTimeMapper:
             dq.pop()
         dq.append((t_rx, d))
         latency = d - dq[0][1] + self.floor
+        if latency > self.step + self.floor:
+            self._high += 1
+            if self._high >= self.step_count:
+                self.restarts += 1
+                dq.clear()
+                dq.append((t_rx, d))
+                self._high = 0
+                latency = self.floor
+        else:
+            self._high = 0
         return t_rx - latency
 
 

@@ -134,6 +134,27 @@ def test_fix_time_mapper_running_minimum():
     assert m.restarts == 1
 
 
+def test_fix_time_mapper_small_clock_step_restarts_after_a_few_fixes():
+    """A forward step of the receive clock smaller than max_latency (0.4 s: an NTP step)
+    looks like latency; after step_count fixes in a row above `step` it restarts."""
+    m = FixTimeMapper(window=60.0, floor=0.0, max_latency=1.0, step=0.25, step_count=5)
+    seen = []
+    for i in range(30):
+        tof = 1000.0 + 0.1 * i
+        t_rx = tof + 0.03 + (0.4 if i >= 10 else 0.0)
+        seen.append(t_rx - m.t_meas(t_rx, tof, 20000))
+    assert seen[:10] == pytest.approx([0.0] * 10, abs=1e-6)
+    assert seen[10:14] == pytest.approx([0.4] * 4, abs=1e-6)   # taken for latency for 4 fixes
+    assert seen[14:] == pytest.approx([0.0] * 16, abs=1e-6)    # then the clock step is known
+    assert m.restarts == 1
+    # a latency that only wanders (tens of ms) never restarts
+    m2 = FixTimeMapper()
+    for i in range(600):
+        tof = 2000.0 + 0.1 * i
+        m2.t_meas(tof + 0.02 + 0.06 * ((i * 7919) % 13) / 13, tof, 20000)
+    assert m2.restarts == 0
+
+
 def test_second_node_sending_as_the_imu_is_locked_out_and_reported(short_run, short_frames, run_config):
     """No IMU allow-list: the decoder locks onto the first IMU node (0x80). A
     second node (0x85) then sends ARI/ACCS with other values (the real IMU's
@@ -195,3 +216,34 @@ def test_split_epochs_give_the_same_frames_with_the_navigation_outputs_first(sho
     assert firsts > 100
     assert [(x.timestamp, x.arbitration_id, bytes(x.data)) for x in a] == \
         [(x.timestamp, x.arbitration_id, bytes(x.data)) for x in b]
+
+
+def test_receive_clock_step_under_the_jump_limit_recovers(short_run, short_frames, run_config):
+    """The host clock steps forwards by 0.4 s mid-run (an NTP step; under the 5 s that
+    counts as a time jump): every receive time from then on is 0.4 s later, the sensors'
+    own times are not. The fix-time mapping must not take the step for GNSS latency
+    (then every fix was compared with the INS 0.4 s in the past: 1.2 m off, silently,
+    until the step left its 60 s window). Back under 5 cm within 3 s."""
+    import copy
+    t_step, step = 1.7e9 + 40.0, 0.4
+    frames = []
+    for m in short_frames:
+        m2 = copy.copy(m)
+        if m.timestamp >= t_step:
+            m2.timestamp = m.timestamp + step
+        frames.append(m2)
+    pipe = Pipeline(run_config())
+    out = list(run_frames(pipe, frames))
+    c = IDX.codec(J.PGN_POSITION_RAPID)
+    err = []
+    for m in out:
+        if J.pgn_of(m.arbitration_id) != J.PGN_POSITION_RAPID or m.timestamp < t_step + step + 3.0:
+            continue
+        d = c.decode(m.data, si=True)
+        if d["Latitude"] is not None:
+            tr = short_run.truth.at(m.timestamp - step - 1.7e9)
+            e = geodetic_difference_ned(d["Latitude"], d["Longitude"], 0.0, float(tr.lat), float(tr.lon), 0.0)
+            err.append(math.hypot(e[0], e[1]))
+    assert len(err) > 100
+    assert np.percentile(err, 95) < 0.05
+    assert pipe.fix_time.restarts == 1
