@@ -77,12 +77,12 @@ def _navflag(v: int) -> NavFlag:
 
 
 # NavSolution is built positionally on the per-sample path (keyword arguments cost
-# ~2.5 us more); the field order is checked here, else keywords are used.
+# ~2.5 us more): _solution relies on this field order
 _SOL_FIELDS = tuple(f.name for f in dataclasses.fields(NavSolution))
-_SOL_POSITIONAL = _SOL_FIELDS == (
-    "t", "state", "flags", "lat", "lon", "height", "vel_ned", "roll", "pitch", "yaw", "rates", "accel",
-    "pos_cov_ned", "vel_std", "att_cov", "euler_std", "pos_att_cov", "gyro_bias", "accel_bias",
-    "gnss_age", "fix_method", "coast_time", "fading_factor")
+if _SOL_FIELDS != ("t", "state", "flags", "lat", "lon", "height", "vel_ned", "roll", "pitch", "yaw", "rates",
+                   "accel", "pos_cov_ned", "vel_std", "att_cov", "euler_std", "pos_att_cov", "gyro_bias",
+                   "accel_bias", "gnss_age", "fix_method", "coast_time", "fading_factor"):
+    raise ImportError("NavSolution's fields changed: update Navigator._solution's positional call")
 # a solution with NavSolution's own defaults, built from copies of one default
 # instance (its default factories cost ~15 us per solution)
 _SOL_DEFAULTS = [getattr(NavSolution(0.0, NavState.WAITING), k) for k in _SOL_FIELDS]
@@ -936,14 +936,14 @@ class Navigator:
         return res
 
     # ======================================================= GNSS position
-    def _apply_fix(self, f: GnssFix, t_now: float, now: bool = False) -> None:
+    def _apply_fix(self, f: GnssFix, t_now: float) -> None:
         c = self.cfg
         ins = self.ins
         tm = float(f.t_meas)
         self._flush_covariance()
-        past = None if now else self.history.at(tm)
+        past = self.history.at(tm)
         if past is None:
-            if t_now - tm > 1e-6 and not now:
+            if t_now - tm > 1e-6:
                 lo, hi = self.history.span
                 if math.isfinite(lo) and tm < lo:
                     self.stats["gnss_stale"] += 1   # older than the buffer: useless
@@ -999,8 +999,8 @@ class Navigator:
         att = None
         if c.use_gnss_attitude and tm >= self._att_holdoff_until and tm >= self._att_next_t - 1e-6:
             # the INS state at tm looked up above (nothing has moved the INS or its
-            # history since), unless the fix was applied to the current state
-            att = self._attitude_rows(tm, None if now else past)
+            # history since; the current state where the history does not reach tm)
+            att = self._attitude_rows(tm, past)
             if att is not None:
                 self._att_next_t = tm + c.attitude_interval
         if att is not None:
@@ -1273,21 +1273,9 @@ class Navigator:
         vel = np.array([ins.vn, ins.ve, ins.vd])
         nf = _navflag(flags)
         ff = float(self.gnss_filter.fading_factor)
-        if _SOL_POSITIONAL:
-            sol = NavSolution(t, state, nf, ins.lat, ins.lon, ins.h, vel, r, p, y, rates, acc,
-                              ch["pos_cov"], ch["vel_std"], ch["att_cov"], ch["euler_std"], ch["pos_att"],
-                              ch["gyro_bias"], ch["accel_bias"], gnss_age, method, coast, ff)
-        else:
-            sol = NavSolution(
-                t=t, state=state, flags=nf,
-                lat=ins.lat, lon=ins.lon, height=ins.h,
-                vel_ned=vel,
-                roll=r, pitch=p, yaw=y, rates=rates, accel=acc,
-                pos_cov_ned=ch["pos_cov"], vel_std=ch["vel_std"], att_cov=ch["att_cov"],
-                euler_std=ch["euler_std"], gyro_bias=ch["gyro_bias"], accel_bias=ch["accel_bias"],
-                gnss_age=gnss_age, fix_method=method, coast_time=coast,
-                fading_factor=ff, pos_att_cov=ch["pos_att"],
-            )
+        sol = NavSolution(t, state, nf, ins.lat, ins.lon, ins.h, vel, r, p, y, rates, acc,
+                          ch["pos_cov"], ch["vel_std"], ch["att_cov"], ch["euler_std"], ch["pos_att"],
+                          ch["gyro_bias"], ch["accel_bias"], gnss_age, method, coast, ff)
         self._last_sol = sol
         self._good_snap = snap
         return sol

@@ -129,7 +129,7 @@ class _Schedule:
     """Due times of one output on sensor time. The due time advances by exactly one
     period per output, so the output keeps its rate. An output is taken at the first
     epoch at most `early` before its due time: half the IMU epoch interval (at most
-    half the period), set by the pipeline from the epochs it sees. The first due time
+    half the period), set by the pipeline from the navigator's mean interval. The first due time
     is an epoch's time plus the period, so an output at the IMU's own rate has its
     slots centred on the epochs and is sent at every epoch despite the jitter of the
     receive times. (Taken only at t >= due, every epoch that came a little earlier
@@ -196,8 +196,7 @@ class Pipeline:
         self.encoder = OutputEncoder(cfg.node.preferred_address, priorities=prio)
         r = cfg.outputs.rates
         self._sched = {n: _Schedule(getattr(r, n)) for n in OUTPUT_NAMES if getattr(r, n) > 0}
-        self._dt_epoch: float | None = None     # mean IMU epoch interval (s)
-        self._early_for: float | None = None
+        self._early_for: float | None = None    # the IMU interval the schedules' `early` is for
         # [lo, hi): sensor times at which no output is due (see _due)
         self._quiet_lo = math.inf
         self._quiet_hi = -math.inf
@@ -291,7 +290,7 @@ class Pipeline:
         sol, t, names, guide = rest
         if guide:
             self.last_guidance = self.guidance.update(sol)
-        return self._encode(names, sol, t) if names else []
+        return self._encode(names, sol, t)
 
     def tick(self, now: float) -> list[can.Message]:
         """Timers on the receive clock: claim, half epochs, silence."""
@@ -388,11 +387,10 @@ class Pipeline:
     def _sample(self, s) -> list[can.Message]:
         if isinstance(s, ImuSample):
             self.stats.imu_epochs += 1
-            if self._t_imu is not None and 0.0 < s.t - self._t_imu < 1.0:
-                self._epoch_interval(s.t - self._t_imu)
             self._t_imu = s.t
             self._silent = False
             sol = self.navigator.imu(s)
+            self._epoch_interval(self.navigator.dt_nom)
             return self._emit(sol, s.t)
         if isinstance(s, GnssFix):
             self.stats.gnss_fixes += 1
@@ -411,9 +409,8 @@ class Pipeline:
             pass    # SSI2 is decoded but not used by the navigator
         return []
 
-    def _epoch_interval(self, dt: float) -> None:
-        """Mean IMU epoch interval; the schedules' `early` follows it (10 % steps)."""
-        m = self._dt_epoch = dt if self._dt_epoch is None else self._dt_epoch + 0.05 * (dt - self._dt_epoch)
+    def _epoch_interval(self, m: float) -> None:
+        """The schedules' `early` follows the navigator's mean IMU interval (10 % steps)."""
         if self._early_for is None or abs(m - self._early_for) > 0.1 * self._early_for:
             self._early_for = m
             for sch in self._sched.values():

@@ -117,4 +117,3 @@ def test_blank_solution_has_navsolution_defaults_and_own_arrays():
     a.vel_ned[0] = 1.0
     assert math.isnan(c.vel_ned[0]) and math.isnan(N._SOL_DEFAULTS[N._SOL_FIELDS.index("vel_ned")][0])
     assert N._navflag(5) is N._navflag(5) and N._navflag(5) == NavFlag.GNSS_LOST | NavFlag.IMU_DEGRADED
-    assert N._SOL_POSITIONAL
