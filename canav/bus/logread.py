@@ -101,6 +101,19 @@ def _text_lines(raw: Iterable[bytes], path: str) -> Iterator[tuple[int, str | No
             yield i, None, nl
 
 
+def _open_log(path: str | Path):
+    """The log file opened for binary reading; LogError naming it when it cannot be."""
+    name = str(path)
+    try:
+        return open(path, "rb")
+    except FileNotFoundError:
+        raise LogError(name, "no such file") from None
+    except IsADirectoryError:
+        raise LogError(name, "is a directory, not a log file") from None
+    except OSError as exc:
+        raise LogError(name, f"cannot read: {exc.strerror or exc}") from None
+
+
 def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | None = None,
                    stream: Iterable[bytes] | None = None) -> Iterator[can.Message]:
     """Frames of a candump text file (or of `stream`, lines of bytes, named `path`).
@@ -114,14 +127,7 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
     name = str(path)
     fh = None
     if stream is None:
-        try:
-            fh = open(path, "rb")
-        except FileNotFoundError:
-            raise LogError(name, "no such file") from None
-        except IsADirectoryError:
-            raise LogError(name, "is a directory, not a log file") from None
-        except OSError as exc:
-            raise LogError(name, f"cannot read: {exc.strerror or exc}") from None
+        fh = _open_log(path)
         stream = fh
     try:
         for lineno, text, nl in _text_lines(stream, name):
@@ -167,14 +173,7 @@ def scan_candump(path: str | Path) -> ReadStats:
     The same rules as candump_frames(strict=True), without building the frames."""
     stats = ReadStats()
     name = str(path)
-    try:
-        fh = open(path, "rb")
-    except FileNotFoundError:
-        raise LogError(name, "no such file") from None
-    except IsADirectoryError:
-        raise LogError(name, "is a directory, not a log file") from None
-    except OSError as exc:
-        raise LogError(name, f"cannot read: {exc.strerror or exc}") from None
+    fh = _open_log(path)
     with fh:
         for lineno, text, nl in _text_lines(fh, name):
             stats.lines = lineno

@@ -9,18 +9,15 @@ import copy
 import math
 
 import can
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from canav.bus import j1939 as J
-from canav.bus.dbc import default_index
-from canav.bus.fastpacket import FastPacketAssembler
+from canav.eval.output_check import out_of_range
 from canav.service.pipeline import Pipeline
 from canav.service.replay import run_frames
 
-import pytest
-
-IDX = default_index()
 INPUT_IDS = [J.make_id(p, sa, 3) for p, sa in ((J.PGN_ARI, 0x80), (J.PGN_ACCS, 0x80), (J.PGN_GNSS_POSITION, 0x1C),
                                                  (J.PGN_POSITION_RAPID, 0x1C), (J.PGN_WHEEL_SPEED, 0xF0),
                                                  (J.PGN_COG_SOG, 0x1C), (J.PGN_GUIDANCE_MACHINE_STATUS, 0x13),
@@ -29,25 +26,12 @@ INPUT_IDS = [J.make_id(p, sa, 3) for p, sa in ((J.PGN_ARI, 0x80), (J.PGN_ACCS, 0
 
 
 def check_outputs(out):
-    fp = FastPacketAssembler()
+    """Every frame well-formed, and every field decodes (with the DBC codecs, a
+    second decoder beside the encoders) to a finite in-range value or n/a."""
     for m in out:
         assert m.is_extended_id and len(m.data) <= 8
         assert math.isfinite(m.timestamp)
-        pgn = J.pgn_of(m.arbitration_id)
-        if pgn in (J.PGN_ADDRESS_CLAIMED, J.PGN_REQUEST, J.PGN_ACK):
-            continue
-        data = bytes(m.data)
-        if pgn == J.PGN_GNSS_POSITION:
-            data = fp.feed(pgn, J.source_of(m.arbitration_id), data, m.timestamp)
-            if data is None:
-                continue
-        codec = IDX.codec(pgn)
-        assert len(data) >= codec.length
-        for sig, v in zip(codec.signals, codec.values(data)):
-            status = sig.status(sig.raw(data))
-            assert status in ("ok", "not_available"), (codec.name, sig.name, status)
-            if v is not None and not isinstance(v, str):
-                assert math.isfinite(v), (codec.name, sig.name, v)
+    assert out_of_range(out) == []
 
 
 @pytest.fixture(scope="module")
