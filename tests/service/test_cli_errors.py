@@ -272,6 +272,17 @@ def test_version_and_help_for_every_option(capsys):
     assert not missing, missing
 
 
+def test_python_dash_m_canav_is_the_command():
+    import subprocess
+    import sys
+    from canav import __version__
+    r = subprocess.run([sys.executable, "-m", "canav", "--version"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == f"canav {__version__}"
+    r = subprocess.run([sys.executable, "-m", "canav", "decode", "/nonexistent.log"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "/nonexistent.log" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_simulate_list_is_a_table(capsys):
     from canav.sim.scenario import SCENARIOS
     code, out, _ = run(capsys, "simulate", "--list")
