@@ -16,7 +16,10 @@ Pipeline (Geng et al. 2007, Fig. 4, extended):
 Closed loop: every estimate is fed back into the mechanisation and the sensor
 corrections and the error state is reset.
 
-This module keeps the state machine, the time handling and the solution.
+This module keeps the state machine and the time handling; the IMU-sample
+front end is canav.nav.imu_frontend, the GNSS-fix front end
+canav.nav.fix_intake, the solution's assembly canav.nav.solution_assembly and
+the prediction over a short IMU silence canav.nav.held_prediction.
 Covariance propagation runs at NavConfig.cov_interval (10 Hz by default) with
 the transition of the interval built from the interval's mean specific force
 and angular rate; the mechanisation runs at the full IMU rate. The derivation
@@ -29,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections import deque
 
 import numpy as np
 
@@ -38,17 +40,19 @@ from canav.nav.alignment import Aligner
 from canav.nav.config import NavConfig
 from canav.nav.corrections import SensorCorrections
 from canav.nav.diagnostics import NavDiagnostics
-from canav.nav.gating import ShiftDetector, prediction_gate, usable_fix
+from canav.nav.fix_intake import FixIntake
 from canav.nav.gnss_filter import GnssDynamicFilter
+from canav.nav.held_prediction import held_prediction
 from canav.nav.history import StateHistory
-from canav.nav.imu_checks import HeldValues, ImuSampleCheck, gyro_plausible, held_outputs
+from canav.nav.imu_checks import gyro_plausible
+from canav.nav.imu_frontend import ImuFrontEnd
 from canav.nav.input_rotation import InputRotation
 from canav.nav.ins_filter import InsFilter
 from canav.nav.measured_noise import MeasuredImuNoise
-from canav.nav.rate_estimator import MeanRate, RateEstimator
 from canav.nav.silence import bridge_silence
+from canav.nav.solution import NavFlag, NavSolution, NavState
+from canav.nav.solution_assembly import aligning_solution, ins_solution, repeated_solution
 from canav.nav.startup import init_heading, initial_sigmas, start_state
-from canav.nav.solution import NavFlag, NavSolution, NavState, blank_solution, navflag
 from canav.nav.state import X, Y, Z, ins_layout_for
 from canav.nav.stationary import StationaryDetector
 from canav.nav.strapdown import Strapdown
@@ -57,11 +61,9 @@ from canav.samples import FixMethod, GnssFix, GnssVelocity, ImuFlag, ImuSample, 
 _NF_COAST_LIMIT = int(NavFlag.COAST_LIMIT)
 _NF_FILTER_RESET = int(NavFlag.FILTER_RESET)
 _NF_GNSS_LOST = int(NavFlag.GNSS_LOST)
-_NF_GNSS_OUTLIER = int(NavFlag.GNSS_OUTLIER)
 _NF_IMU_DEGRADED = int(NavFlag.IMU_DEGRADED)
 _NF_IMU_FAULT = int(NavFlag.IMU_FAULT)
 _NF_NONE = int(NavFlag.NONE)
-_NF_REVERSE = int(NavFlag.REVERSE)
 _NF_STATIONARY = int(NavFlag.STATIONARY)
 _NF_TIME_JUMP = int(NavFlag.TIME_JUMP)
 _IF_DEGRADED = int(ImuFlag.GYRO_DEGRADED | ImuFlag.ACCEL_DEGRADED)
@@ -105,35 +107,23 @@ class Navigator(NavDiagnostics):
         self.recorder = None
         self.corrections = SensorCorrections()
         self._kept_corrections: SensorCorrections | None = None   # over an INS restart
+        self.front = ImuFrontEnd(c, self.rotation, self.stats)   # checked, corrected samples
         self.aiding = InsAiding(c, self.layout, self.history, self.gnss_filter, self.detector, self.stats,
                                 self.innovations, self._gb_std, self.imu_to_antenna_b, self.imu_to_control_b,
-                                self._direction_hint, self._mean_rate, self.rotation, self.noise,
-                                self._turn_body)
+                                self._direction_hint, self.front.mean_rate, self.rotation, self.noise,
+                                self.front.turn)
         # time bookkeeping
         self.t_last: float | None = None
         self.dt_nom = 0.1
-        self._pending: deque[GnssFix] = deque()
+        self.fixes = FixIntake(c, self.gnss_filter, self.stats)   # dedup, waiting fixes, pre-INS gate
         # the IMU time whose measurement work waits for settle() (100 Hz)
         self._unsettled: float | None = None
-        self._checks = ImuSampleCheck(c.imu_spikes)
-        self._held = HeldValues()
-        self._last_good = None          # (w corrected, f corrected)
-        self._bad_time = 0.0            # s of consecutive unusable IMU data
-        self._w_c = (0.0, 0.0, 0.0)
-        self._f_c = (0.0, 0.0, 0.0)
-        self._w_out = (0.0, 0.0, 0.0)
         self._w_raw_recent = (0.0, 0.0, 0.0)
-        self.rate_est = RateEstimator(c.rate_window)
-        self._w_recent = MeanRate(c.cov_interval)   # for the lever-arm terms of measurements
         self._flags_event = _NF_NONE   # carried to the next solution
-        self._pre_shift = ShiftDetector(c.shift_accept_count, c.shift_accept_time)   # 12-state filter gate
         self._speed: SpeedSample | None = None
         self._stationary = False
         self._det_active = False
         self._fixes_in_gap = 0          # fixes that arrived while the IMU was silent
-        self._last_fix_tm = math.nan
-        self._last_fix_ll = (math.nan, math.nan)
-        self._last_fix_pre: GnssFix | None = None
         self._last_sol: NavSolution | None = None
         self._good_snap = None
 
@@ -195,8 +185,8 @@ class Navigator(NavDiagnostics):
             wmean = aid.propagate()
             aid.pseudo_measurements(t, wmean, self._stationary)
         # ---- GNSS fixes that were waiting for the IMU to reach their time
-        while self._pending and self._pending[0].t_meas <= t + 1e-9:
-            aid.apply_fix(self._pending.popleft(), t)
+        for f in self.fixes.due(t):
+            aid.apply_fix(f, t)
         # ---- speed
         if aid.speed_due(self._speed, t):
             aid.speed_update(self._speed, t)
@@ -257,22 +247,16 @@ class Navigator(NavDiagnostics):
         self._fixes_in_gap = 0
 
         # ---- sample quality
-        chk = self._checks.check(s, dt if dt is not None else self.dt_nom)
+        chk = self.front.checked(s, dt if dt is not None else self.dt_nom)
         flags |= chk.nav_flags
-        if chk.spike:
-            self.stats["imu_spikes"] += 1
-        if not self.rotation.identity:
-            chk.gyro, chk.accel = self.rotation.apply(chk.gyro), self.rotation.apply(chk.accel)
-        (gx, gy, gz), (ax, ay, az) = chk.gyro, chk.accel
         if chk.usable and not (chk.imu_flags & _IF_DEGRADED):
             self.noise.add(t, dt, chk.gyro, chk.accel)
 
         # ---- before the INS runs: alignment
         if self.ins is None:
             if chk.gyro_ok and chk.accel_ok:
-                self.aligner.add_imu(ImuSample(t, np.array([gx, gy, gz]), np.array([ax, ay, az]),
-                                               ImuFlag(chk.imu_flags)))
-                self._w_raw_recent = (gx, gy, gz)
+                self.aligner.add_imu(ImuSample(t, np.array(chk.gyro), np.array(chk.accel), ImuFlag(chk.imu_flags)))
+                self._w_raw_recent = chk.gyro
             else:
                 self.stats["imu_bad"] += 1
             self.state = self.aligner.state
@@ -288,28 +272,7 @@ class Navigator(NavDiagnostics):
 
         # ---- corrected sensor output
         corr = self.corrections
-        if chk.usable:
-            w = corr.correct_gyro(gx, gy, gz)
-            f = corr.correct_accel(ax, ay, az)
-            self._bad_time = 0.0
-            self._held.good()
-            self._last_good = (w, f)
-            if dt <= gap:
-                self._w_out = self.rate_est.update(t, dt, w)
-            else:
-                self.rate_est.reset()
-                self._w_out = w
-        else:
-            self.stats["imu_bad"] += 1
-            # hold the last good corrected values; the covariance is inflated
-            w, f = held_outputs(chk, self._last_good, corr, self.ins)
-            self._bad_time += dt
-            self._held.held(dt, chk.gyro_held, chk.accel_held, c)
-            self.ins.reset_history()
-            self.rate_est.reset()
-            self._w_out = w
-        self._w_c, self._f_c = w, f
-        self._w_recent.add(t, dt, w)
+        w, f = self.front.corrected(chk, t, dt, gap, corr, self.ins)
 
         # ---- mechanisation
         self.ins.step(w, f, dt)
@@ -326,7 +289,7 @@ class Navigator(NavDiagnostics):
             self._det_active = False
             self._stationary = False
         if flags & _NF_IMU_DEGRADED and dt > gap:
-            self.aiding.gap_inflate(dt, self._w_c)
+            self.aiding.gap_inflate(dt, self.front.w_c)
 
         # ---- measurements. At 100 Hz they follow this sample's solution (settle()):
         # the output's critical path is the mechanisation alone, and a measurement
@@ -339,10 +302,6 @@ class Navigator(NavDiagnostics):
             self._measurements(t)
         return self._solution(t, flags)
 
-    def _mean_rate(self) -> np.ndarray:
-        """Mean corrected body rate over the last cov_interval seconds (canav.nav.rate_estimator.MeanRate)."""
-        return self._w_recent.mean(self._w_c)
-
     # ================================================================ GNSS
     def gnss(self, f: GnssFix) -> None:
         """A position fix of the antenna (applied at f.t_meas)."""
@@ -350,27 +309,19 @@ class Navigator(NavDiagnostics):
             self.settle()
         c = self.cfg
         self.stats["gnss"] += 1
-        f = usable_fix(f)
+        f = self.fixes.admit(f)
         if f is None:
             return
-        lat, lon = float(f.lat), float(f.lon)
-        tm = float(f.t_meas if f.t_meas is not None else f.t)
-        if tm == self._last_fix_tm and lat == self._last_fix_ll[0] and lon == self._last_fix_ll[1]:
-            self.stats["gnss_duplicate"] += 1      # the same fix again adds no information
-            return
-        self._last_fix_tm, self._last_fix_ll = tm, (lat, lon)
         f = self.aiding.delayed(f)      # the antenna at t_meas - the estimated latency
         tm = float(f.t_meas)
         if self.ins is None:
-            if not self._pre_ins_gate(f):
+            if not self.fixes.pre_ins_update(f):
                 return
-            sh, sv = c.gnss_sigma(f.method, f.hdop)
-            self.gnss_filter.update(f, np.array([sh, sh, sv]))
             if self.gnss_filter.initialised:
                 self.aligner.speed_hint(tm, self.gnss_filter.speed)
                 self.detector.speed_hint(tm, self.gnss_filter.speed)
                 self.noise.speed_hint(tm, self.gnss_filter.speed)
-            self._last_fix_pre = f
+            self.fixes.last_pre_ins = f
             init_heading(self.aligner, self.gnss_filter, self.cfg, self._direction_hint(f.t_meas),
                          self._recent_rate(), self.imu_to_antenna_b, self.imu_to_control_b)
             return
@@ -379,29 +330,16 @@ class Navigator(NavDiagnostics):
             if tm - t_now <= c.history_length:
                 # ahead of the IMU: waits until the IMU reaches its time; at 100 Hz
                 # also a fix of the past waits, for the next sample's settle()
-                self._queue_fix(f)
+                self.fixes.queue(f)
                 return
             # far ahead of the IMU (IMU silent, or the clocks disagree): no INS
             # state exists for it; not used by the INS (counted), but the 12-state
             # filter follows it so that a restart after IMU silence has a heading
             self.stats["gnss_stale"] += 1
             self._fixes_in_gap += 1
-            if self._pre_ins_gate(f):
-                sh, sv = c.gnss_sigma(f.method, f.hdop)
-                self.gnss_filter.update(f, np.array([sh, sh, sv]))
+            self.fixes.pre_ins_update(f)
             return
         self.aiding.apply_fix(f, t_now)
-
-    def _queue_fix(self, f: GnssFix) -> None:
-        """Into the fixes waiting for the IMU, in t_meas order (at most 50)."""
-        p = self._pending
-        p.append(f)
-        if len(p) > 1 and p[-2].t_meas > f.t_meas:
-            ordered = sorted(p, key=lambda x: x.t_meas)
-            p.clear()
-            p.extend(ordered)
-        while len(p) > 50:
-            p.popleft()
 
     def velocity(self, v: GnssVelocity) -> None:
         """COG/SOG (129026): used only as a speed hint for the stationary detector."""
@@ -421,23 +359,6 @@ class Navigator(NavDiagnostics):
         self._speed = s
         self.aligner.speed_hint(ts, sp)
         self.detector.speed_hint(ts, sp)
-
-    def _pre_ins_gate(self, f: GnssFix) -> bool:
-        """Gate of the fixes that only the 12-state filter sees (before the INS
-        runs, or while the IMU is silent): the fix against the filter's own
-        prediction. A single bad fix is rejected (GNSS_OUTLIER); a shift
-        (canav.nav.gating.ShiftDetector) re-initialises the filter on the new positions."""
-        sh, _ = self.cfg.gnss_sigma(f.method, f.hdop)
-        if prediction_gate(self.gnss_filter, f, sh):
-            self._pre_shift.accepted()
-            return True
-        self.stats["gnss_rejected"] += 1
-        self._flags_event |= _NF_GNSS_OUTLIER
-        if self._pre_shift.rejected(float(f.t_meas)):
-            self._pre_shift.accepted()
-            self.gnss_filter.reset()
-            return True
-        return False
 
     # ============================================================ start-up
     def _recent_rate(self) -> np.ndarray:
@@ -477,15 +398,9 @@ class Navigator(NavDiagnostics):
         self.kf.recorder = self.recorder
         self.history.clear()
         self.history.append(t, self.ins.snapshot())
-        self.aiding.start(self.ins, self.kf, self.corrections, self._held, gf.t,
-                          self._last_fix_pre.method if self._last_fix_pre is not None else None)
+        self.aiding.start(self.ins, self.kf, self.corrections, self.front.held, gf.t,
+                          self.fixes.last_pre_ins.method if self.fixes.last_pre_ins is not None else None)
         self.state = NavState.NAVIGATING
-
-    def _turn_body(self, r) -> None:
-        """The mount feedback turned the body axes by r: so turn the held values."""
-        if self._last_good is not None:
-            w, f = self._last_good
-            self._last_good = (tuple((r @ np.array(w)).tolist()), tuple((r @ np.array(f)).tolist()))
 
     # ========================================================== time jumps
     def _rebase(self, t: float, forward: bool, gap: float = 0.0) -> None:
@@ -493,7 +408,7 @@ class Navigator(NavDiagnostics):
         references onto the new clock, forget time-indexed buffers."""
         self.stats["time_jumps"] += 1
         self.aiding.shift_time(t - self.dt_nom - (self.t_last if self.t_last is not None else t))
-        self._pending.clear()
+        self.fixes.clear()
         self.history.clear()
         self.gnss_filter.reset()
         self.aiding.reset_gnss_bias()
@@ -503,7 +418,7 @@ class Navigator(NavDiagnostics):
             self.ins.reset_history()
             if forward:
                 # if it was real silence the vehicle moved: let the next fix in
-                self.aiding.gap_inflate(gap, self._w_c)
+                self.aiding.gap_inflate(gap, self.front.w_c)
         else:
             self.aligner = Aligner(self.aligner.cfg)
 
@@ -520,7 +435,7 @@ class Navigator(NavDiagnostics):
             w_now = None
         ins = self.ins
         direction = self._direction_hint(t0) if self.gnss_filter.speed >= self.cfg.silence_course_min_speed else 1
-        b = bridge_silence(self.cfg, self.layout, self.gnss_filter, self.kf.P, ins.euler(), self._w_c, w_now,
+        b = bridge_silence(self.cfg, self.layout, self.gnss_filter, self.kf.P, ins.euler(), self.front.w_c, w_now,
                            gap, t0, direction, self.imu_to_antenna_b, self.imu_to_control_b)
         if b is None:
             return False
@@ -531,11 +446,9 @@ class Navigator(NavDiagnostics):
         self.kf.check(full=True)
         self.history.clear()
         self.history.append(t0, ins.snapshot())
-        self._pending.clear()
-        self.rate_est.reset()
-        self._w_recent.clear()
+        self.fixes.clear()
+        self.front.restart()
         self.detector.reset()
-        self._checks.spikes.reset()
         self._stationary = False
         self.aiding.restarted_timers()
         self.aiding.invalidate()
@@ -544,41 +457,28 @@ class Navigator(NavDiagnostics):
 
     def _restart_ins(self) -> None:
         self._kept_corrections = self.corrections.copy()
-        self._held.clear()
         self.ins = None
         self.kf = None
         self.history.clear()
-        self._pending.clear()
-        self.rate_est.reset()
-        self._w_recent.clear()
+        self.fixes.clear()
+        self.front.restart(clear_held=True)
         self.detector.reset()
-        self._checks.spikes.reset()
         self._stationary = False
         self.aligner.reset_heading()
         self.aiding.stop()
 
     # ============================================================ solutions
+    def _event_flags(self, flags: int) -> int:
+        """flags with the events since the last solution (then cleared)."""
+        flags |= self._flags_event | self.aiding.flags | self.fixes.flags
+        self._flags_event = self.aiding.flags = self.fixes.flags = _NF_NONE
+        return flags
+
     def _pre_solution(self, t: float, flags: int) -> NavSolution:
-        al = self.aligner
-        flags |= self._flags_event | self.aiding.flags
-        self._flags_event = self.aiding.flags = _NF_NONE
+        flags = self._event_flags(flags)
         if self.aligner.stationary:
             flags |= _NF_STATIONARY
-        sol = blank_solution(t, self.state, navflag(flags))
-        if al.levelled:
-            sol.roll, sol.pitch = float(al.roll), float(al.pitch)
-            sol.euler_std = np.array([al.roll_std, al.pitch_std, math.inf])
-        sol.gyro_bias = np.asarray(al.gyro_bias, dtype=float).copy()
-        gf = self.gnss_filter
-        if gf.initialised:
-            sol.fading_factor = float(gf.fading_factor)
-            sol.gnss_age = max(0.0, t - gf.t)
-            lat, lon, h = gf.position
-            # the antenna's position until the INS runs (no attitude for the lever arm)
-            sol.lat, sol.lon, sol.height = lat, lon, h
-            sol.vel_ned = gf.velocity_ned
-            sol.pos_cov_ned = gf.position_cov_ned
-            sol.vel_std = np.sqrt(np.maximum(np.diag(gf.velocity_cov), 0.0))
+        sol = aligning_solution(t, self.state, flags, self.aligner, self.gnss_filter)
         self._last_sol = sol
         return sol
 
@@ -597,7 +497,7 @@ class Navigator(NavDiagnostics):
         gnss_age = t - t_fix if math.isfinite(t_fix) else math.inf
         if gnss_age < 0.0:
             gnss_age = 0.0
-        if self._bad_time > c.imu_fault_limit:
+        if self.front.bad_time > c.imu_fault_limit:
             state = NavState.INVALID
             flags |= _NF_IMU_FAULT
         elif gnss_age > c.gnss_gap:
@@ -610,28 +510,18 @@ class Navigator(NavDiagnostics):
             state = NavState.INVALID
             flags |= _NF_COAST_LIMIT
         self.state = state
-        flags |= self._flags_event | self.aiding.flags
-        self._flags_event = self.aiding.flags = _NF_NONE
+        flags = self._event_flags(flags)
         if self._stationary:
             flags |= _NF_STATIONARY
-        cr = ins.dcm_rows()
-        r, p, y = ins.euler_from_rows(cr)
         sp = self._speed
+        direction = 0
         if sp is not None and sp.direction in (-1, 1) and abs(t - sp.t) <= c.speed_timeout:
-            if sp.direction < 0:
-                flags |= _NF_REVERSE
-        elif ins.forward_speed(cr) < -c.reverse_speed:
-            flags |= _NF_REVERSE
-        rates = ins.rate_nb(self._w_out, cr)
-        acc = ins.accel_ned(self._f_c, cr)
+            direction = int(sp.direction)
         method = self.aiding.fix_method
         if state != NavState.NAVIGATING and coast > 0.0:
             method = FixMethod.DEAD_RECKONING
-        vel = np.array([ins.vn, ins.ve, ins.vd])
-        ff = float(self.gnss_filter.fading_factor)
-        sol = NavSolution(t, state, navflag(flags), ins.lat, ins.lon, ins.h, vel, r, p, y, rates, acc,
-                          ch["pos_cov"], ch["vel_std"], ch["att_cov"], ch["euler_std"], ch["pos_att"],
-                          ch["gyro_bias"], ch["accel_bias"], gnss_age, method, coast, ff)
+        sol = ins_solution(t, state, flags, ins, ch, self.front.w_out, self.front.f_c, direction, c.reverse_speed, method,
+                           gnss_age, coast, float(self.gnss_filter.fading_factor))
         self._last_sol = sol
         self._good_snap = snap
         return sol
@@ -646,64 +536,21 @@ class Navigator(NavDiagnostics):
 
     def _repeat(self, flag: int) -> NavSolution:
         """The previous solution again (for a sample that could not be used)."""
-        last = self._last_sol
-        if last is None:
-            sol = NavSolution(t=self.t_last if self.t_last is not None else 0.0, state=self.state, flags=NavFlag(flag))
-        else:
-            sol = NavSolution(**{k: getattr(last, k) for k in last.__slots__})
-            sol.flags = NavFlag(int(last.flags) | flag)
-        self._last_sol = sol
-        return sol
+        self._last_sol = repeated_solution(self._last_sol, self.t_last, self.state, flag)
+        return self._last_sol
 
     # ============================================== prediction (IMU silence)
     def predict(self, t: float) -> NavSolution | None:
         """The solution carried forward to t, after the last IMU sample, with the
-        last corrected body rate and specific force held (issue 10 item 7: the
-        outputs keep their rates through a short IMU silence). Flagged
-        IMU_DEGRADED; the position, velocity and attitude covariance grow by the
-        held-value model (docs/derivations/innovation-monitor.md, section 3).
+        last corrected body rate and specific force held (canav.nav.held_prediction;
+        issue 10 item 7: the outputs keep their rates through a short IMU silence).
         The navigator's own state is not changed. None before the INS runs, when
         the last solution is not valid, or when t is not within
         (t_last, t_last + imu_fault_limit]."""
-        c = self.cfg
         last = self._last_sol
-        ins = self.ins
-        if ins is None or last is None or not last.valid or self.t_last is None:
+        if self.ins is None or last is None or not last.valid or self.t_last is None:
             return None
         dt = t - self.t_last
-        if not (0.0 < dt <= c.imu_fault_limit):
+        if not (0.0 < dt <= self.cfg.imu_fault_limit):
             return None
-        p = Strapdown(ins.lat, ins.lon, ins.h, (ins.vn, ins.ve, ins.vd), ins.q, coning_sculling=False,
-                      gap_limit=math.inf)
-        p.step(self._w_c, self._f_c, dt)
-        sol = NavSolution(**{k: getattr(last, k) for k in last.__slots__})
-        sol.t = t
-        sol.lat, sol.lon, sol.height = p.lat, p.lon, p.h
-        sol.vel_ned = p.vel
-        sol.roll, sol.pitch, sol.yaw = p.euler()
-        # held rate / specific force: their errors grow as random walks (q T^3 / 3,
-        # docs/derivations/ins-filter.md "Degraded input"), the position's by the
-        # velocity error integrated (q T^5 / 20) and the heading's across the track
-        qa, qw = c.held_accel_rw ** 2, c.held_rate_rw ** 2
-        wa, ww = c.held_accel_white ** 2, c.held_rate_white ** 2
-        var_att = qw * dt ** 3 / 3.0 + ww * dt
-        var_vel = qa * dt ** 3 / 3.0 + wa * dt
-        speed = math.hypot(p.vn, p.ve)
-        vs = np.asarray(last.vel_std, dtype=float)
-        var_pos = vs ** 2 * dt * dt + qa * dt ** 5 / 20.0 + wa * dt ** 3 / 3.0
-        var_pos[:2] += speed * speed * (qw * dt ** 5 / 20.0 + ww * dt ** 3 / 3.0)
-        sol.pos_cov_ned = np.asarray(last.pos_cov_ned, dtype=float) + np.diag(var_pos)
-        sol.vel_std = np.sqrt(vs ** 2 + var_vel)
-        sol.att_cov = np.asarray(last.att_cov, dtype=float) + np.eye(3) * var_att
-        sol.euler_std = np.sqrt(np.asarray(last.euler_std, dtype=float) ** 2 + var_att)
-        gnss_age = t - self.t_fix_used if math.isfinite(self.t_fix_used) else math.inf
-        sol.gnss_age = max(gnss_age, 0.0)
-        keep = _NF_STATIONARY | _NF_REVERSE | _NF_IMU_FAULT
-        flags = (int(last.flags) & keep) | _NF_IMU_DEGRADED
-        if gnss_age > c.gnss_gap:
-            sol.state = NavState.COASTING
-            flags |= _NF_GNSS_LOST
-            sol.coast_time = gnss_age
-            sol.fix_method = FixMethod.DEAD_RECKONING
-        sol.flags = navflag(flags)
-        return sol
+        return held_prediction(self.cfg, self.ins, last, self.front.w_c, self.front.f_c, dt, t, self.t_fix_used)
