@@ -25,6 +25,7 @@ or a log without what the calibration needs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -65,11 +66,11 @@ def read_imu_log(path: str | Path, config=None) -> dict:
     from canav.service.replay import read_log
 
     if config is not None:
-        s = config.sensors
-        icfg = InputConfig(gyro_axes=tuple(s.imu.gyro_axes), accel_axes=tuple(s.imu.accel_axes),
-                           imu_sources=None if s.imu.sources is None else tuple(s.imu.sources),
-                           gnss_sources=None if s.gnss.sources is None else tuple(s.gnss.sources),
-                           pair_window=s.imu.pairing_window)
+        from canav.service.config import input_config
+        icfg = config.input_config if config.input_config is not None else input_config(config.sensors)
+        # the speed from consecutive fixes wants their time of fix where the receive
+        # clock allows it (as without a configuration), not the receive time's jitter
+        icfg = dataclasses.replace(icfg, fix_time_latency=True)
     else:
         icfg = InputConfig()
     dec = InputDecoder(icfg)

@@ -26,6 +26,7 @@ from typing import Any, Literal, get_args, get_origin
 
 import yaml
 
+from canav.bus.inputs import InputConfig
 from canav.nav.config import NavConfig
 from canav.samples import FixMethod
 
@@ -71,15 +72,19 @@ class NodeConfig:
     arbitrary_address_capable: bool = field(default=True, metadata=_m("may move to another address"))
 
 
+# The decoder's defaults (canav.bus.inputs.InputConfig) are the YAML's: one value each
+_IN = InputConfig()
+
+
 @dataclass
 class ImuSensorConfig:
     sources: list[int] | None = field(default=None, metadata=_m("allowed source addresses (null: any)",
                                                                   ge=0, le=253))
-    gyro_axes: list[str] = field(default_factory=lambda: ["+roll", "+pitch", "+yaw"],
+    gyro_axes: list[str] = field(default_factory=lambda: list(_IN.gyro_axes),
                                  metadata=_m("ARI slot (pitch, roll, yaw) with sign for body x, y, z", len=3))
-    accel_axes: list[str] = field(default_factory=lambda: ["+longitudinal", "+lateral", "+vertical"],
+    accel_axes: list[str] = field(default_factory=lambda: list(_IN.accel_axes),
                                   metadata=_m("ACCS slot with sign for body x, y, z", len=3))
-    pairing_window: float = field(default=0.005, metadata=_m("ARI/ACCS of one epoch at most this apart [s]",
+    pairing_window: float = field(default=_IN.pair_window, metadata=_m("ARI/ACCS of one epoch at most this apart [s]",
                                                              gt=0))
 
 
@@ -87,7 +92,7 @@ class ImuSensorConfig:
 class GnssSensorConfig:
     sources: list[int] | None = field(default=None, metadata=_m("allowed source addresses", ge=0, le=253))
     rapid: Literal["auto", "always", "never"] = field(
-        default="auto", metadata=_m("use 129025 as fixes (auto: only without 129029)"))
+        default=_IN.gnss_rapid, metadata=_m("use 129025 as fixes (auto: only without 129029)"))
     latency: Literal["auto", "offset", "utc", "off"] = field(
         default="auto", metadata=_m("t_meas from 129029's time of fix: auto (offset, and the receiver's "
                                     "latency floor estimated by the navigator), offset (running minimum "
@@ -95,7 +100,7 @@ class GnssSensorConfig:
                                     "is UTC), off"))
     latency_floor: float = field(default=0.0, metadata=_m("smallest latency of the receiver [s]", ge=0))
     latency_window: float = field(default=60.0, metadata=_m("window of the running minimum [s]", gt=0))
-    max_latency: float = field(default=1.0, metadata=_m("a larger apparent latency restarts the estimate [s]",
+    max_latency: float = field(default=_IN.max_fix_latency, metadata=_m("a larger apparent latency restarts the estimate [s]",
                                                         gt=0))
 
 
@@ -206,6 +211,10 @@ class Config:
     # built on load
     nav_config: NavConfig | None = field(default=None, repr=False)
     guidance_config: Any = field(default=None, repr=False)
+    input_config: InputConfig | None = field(default=None, repr=False)   # the decoder's (input_config())
+
+
+_DERIVED = ("nav_config", "guidance_config", "input_config", "base_dir")   # not YAML keys
 
 
 # ---------------------------------------------------------------------------- validation
@@ -298,7 +307,7 @@ def _section(cls: type, data: Any, path: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(path, f"expected a mapping, got {_desc(data)}")
     hints = typing.get_type_hints(cls)
-    known = {f.name: f for f in fields(cls) if f.name not in ("nav_config", "guidance_config", "base_dir")}
+    known = {f.name: f for f in fields(cls) if f.name not in _DERIVED}
     kw = {}
     for key, v in data.items():
         where = f"{path}.{key}" if path else str(key)
@@ -374,6 +383,29 @@ def _sources(v: list[int] | None) -> tuple[int, ...] | None:
     return None if v is None else tuple(v)
 
 
+# the decoder's setting (canav.bus.inputs.InputConfig) -> the YAML key it comes from
+INPUT_KEYS = {"gyro_axes": "sensors.imu.gyro_axes", "accel_axes": "sensors.imu.accel_axes",
+              "imu_sources": "sensors.imu.sources", "pair_window": "sensors.imu.pairing_window",
+              "gnss_sources": "sensors.gnss.sources", "gnss_rapid": "sensors.gnss.rapid",
+              "fix_time_latency": "sensors.gnss.latency", "max_fix_latency": "sensors.gnss.max_latency",
+              "speed_sources": "sensors.speed.sources", "steering_sources": "sensors.steering.sources"}
+
+
+def input_config(s: SensorsConfig) -> InputConfig:
+    """The CAN decoder's input settings from the YAML's sensors section: the one
+    mapping (the daemon's pipeline, replay and calibrate all use it, through
+    Config.input_config). Raises ConfigError naming the YAML key."""
+    try:
+        return InputConfig(gyro_axes=tuple(s.imu.gyro_axes), accel_axes=tuple(s.imu.accel_axes),
+                           imu_sources=_sources(s.imu.sources), pair_window=s.imu.pairing_window,
+                           gnss_sources=_sources(s.gnss.sources), gnss_rapid=s.gnss.rapid,
+                           fix_time_latency=(s.gnss.latency == "utc"), max_fix_latency=s.gnss.max_latency,
+                           speed_sources=_sources(s.speed.sources), steering_sources=_sources(s.steering.sources))
+    except ValueError as exc:
+        name, _, problem = str(exc).partition(": ")
+        raise ConfigError(INPUT_KEYS.get(name, "sensors"), problem or str(exc)) from None
+
+
 def config_from_dict(data: Any, base_dir: str | Path = ".") -> Config:
     """Validate a parsed YAML document into a Config (raises ConfigError)."""
     if data is None:
@@ -384,13 +416,8 @@ def config_from_dict(data: Any, base_dir: str | Path = ".") -> Config:
     cfg.base_dir = str(base_dir)
     if cfg.bus.reconnect_max < cfg.bus.reconnect_min:
         raise ConfigError("bus.reconnect_max", "must be >= bus.reconnect_min")
-    # sensors: the axis mapping is checked by the CAN layer's parser
-    from canav.bus.inputs import ACCEL_SLOTS, GYRO_SLOTS, parse_axes
-    for name, slots in (("gyro_axes", GYRO_SLOTS), ("accel_axes", ACCEL_SLOTS)):
-        try:
-            parse_axes(getattr(cfg.sensors.imu, name), slots, name)
-        except ValueError as exc:
-            raise ConfigError(f"sensors.imu.{name}", str(exc).split(": ", 1)[-1]) from None
+    # sensors -> the CAN decoder's InputConfig (its checks: the axis mapping, the addresses)
+    cfg.input_config = input_config(cfg.sensors)
     # navigation -> NavConfig, lever arms from the vehicle section
     nav = _foreign(NavConfig, cfg.navigation, "navigation",
                    skip=("imu_to_antenna_b", "imu_to_control_b", "imu_rotation"))
@@ -467,7 +494,7 @@ def documented_keys(cls: type = Config, prefix: str = "") -> list[str]:
     """Dotted paths of every key of the service's own sections (for the example's test)."""
     out = []
     for f in fields(cls):
-        if f.name in ("nav_config", "guidance_config", "base_dir"):
+        if f.name in _DERIVED:
             continue
         p = f"{prefix}.{f.name}" if prefix else f.name
         tp = typing.get_type_hints(cls)[f.name]

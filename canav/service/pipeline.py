@@ -33,6 +33,7 @@ replay), and `tick`'s argument on the same clock.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
@@ -43,14 +44,14 @@ import numpy as np
 from canav.bus import j1939 as J
 from canav.bus.address_claim import AddressClaimer
 from canav.bus.errors import DecodeError
-from canav.bus.inputs import InputConfig, InputDecoder, MachineStatus
+from canav.bus.inputs import InputDecoder, MachineStatus
 from canav.bus.outputs import OutputEncoder, StatusFault
 from canav.guidance.guidance import Guidance
 from canav.guidance.solution import GuidanceSolution
 from canav.nav.navigator import Navigator
 from canav.nav.solution import NavFlag, NavSolution, NavState
 from canav.samples import GnssFix, GnssVelocity, ImuSample, SlopeSample, SpeedSample
-from canav.service.config import OUTPUT_NAMES, Config, load_line, name_of
+from canav.service.config import OUTPUT_NAMES, Config, input_config, load_line, name_of
 from canav.service.fix_time import FixTimeMapper
 from canav.service.schedule import OutputSchedules
 
@@ -94,13 +95,9 @@ class Pipeline:
         s = cfg.sensors
         self.claimer = AddressClaimer(name_of(cfg.node), cfg.node.preferred_address,
                                       cfg.node.arbitrary_address_capable)
-        self.decoder = InputDecoder(InputConfig(
-            gyro_axes=tuple(s.imu.gyro_axes), accel_axes=tuple(s.imu.accel_axes),
-            imu_sources=_t(s.imu.sources), gnss_sources=_t(s.gnss.sources),
-            speed_sources=_t(s.speed.sources), steering_sources=_t(s.steering.sources),
-            pair_window=s.imu.pairing_window, gnss_rapid=s.gnss.rapid,
-            fix_time_latency=(s.gnss.latency == "utc"), max_fix_latency=s.gnss.max_latency,
-            machine_status=True), own_address=cfg.node.preferred_address)
+        icfg = cfg.input_config if cfg.input_config is not None else input_config(s)
+        self.decoder = InputDecoder(dataclasses.replace(icfg, machine_status=True),
+                                    own_address=cfg.node.preferred_address)
         self.fix_time = FixTimeMapper(s.gnss.latency_window, s.gnss.latency_floor, s.gnss.max_latency)
         self.navigator = Navigator(cfg.nav_config)
         self.guidance = Guidance(cfg.guidance_config, np.asarray(cfg.nav_config.imu_to_control_b, float))
@@ -393,6 +390,3 @@ class Pipeline:
         self.stats.sent += len(out)
         return out
 
-
-def _t(v):
-    return None if v is None else tuple(v)
