@@ -202,6 +202,11 @@ class Pipeline:
         (Navigator.settle), then guidance (when an output that carries it is due)
         and the outputs other than position, heading and rate of turn."""
         self.navigator.settle()
+        return self._finish_rest()
+
+    def _finish_rest(self) -> list[can.Message]:
+        """Guidance and the slower outputs of the last epoch (finish() without the
+        navigator's covariance work)."""
         rest = self._rest
         if rest is None:
             return []
@@ -357,8 +362,10 @@ class Pipeline:
         return []
 
     def _emit(self, sol: NavSolution, t: float) -> list[can.Message]:
-        # an earlier epoch of this frame still unfinished: its frames come first
-        out = self.finish() if self.unfinished else []
+        # an earlier epoch of this frame still unfinished: its frames come first. The
+        # navigator's own deferred work (Navigator.settle) is not done here: the
+        # position frame must not wait for it (it follows in finish())
+        out = self._finish_rest() if self._rest is not None else []
         due = self._sched.due(t)
         self.last_solution = sol
         if sol.valid:
