@@ -318,10 +318,14 @@ class InsFilter:
         z = H x + v. Returns the error estimate dx (to be fed back) or rejects the
         measurement when its NIS exceeds `gate`.
 
-        hold: indices (or a slice) of states this update does not estimate
-        (Schmidt-Kalman "consider" states): their gain rows are zero, so their
-        estimate stays and their uncertainty still enters the other states'
-        covariance; the Joseph form keeps P the exact covariance for that gain."""
+        hold: indices of states this update does not estimate ("consider"
+        states): their gain rows are zero, so their estimate stays, and the gain of
+        the other states is that of the filter which knows the held states exactly
+        (at their estimate): computed with the covariance conditioned on them,
+        P_xx - P_xh P_hh^-1 P_hx, and the measurement without their columns
+        (docs/derivations/noise-latency-mount.md, "Consider update"). Their
+        uncertainty still enters every covariance: the Joseph form with the full P
+        and H keeps P the exact covariance for that gain, and the NIS uses the full S."""
         z = np.asarray(z, dtype=float).reshape(-1)
         H = np.asarray(H, dtype=float).reshape(z.size, self.n)
         R = np.asarray(R, dtype=float)
@@ -342,9 +346,10 @@ class InsFilter:
         nis = float(z @ Sinv @ z)
         if not math.isfinite(nis) or (gate is not None and nis > gate):
             return UpdateResult(False, nis, m, innovation=z, s_diag=S.diagonal().copy())
-        K = PHt @ Sinv                                           # eq. 14
-        if hold is not None:
-            K[hold, :] = 0.0
+        if hold is None:
+            K = PHt @ Sinv                                       # eq. 14
+        else:
+            K = self._conditioned_gain(P, H, R, hold)
         dx = K @ z                                               # eq. 15 (prior x = 0)
         IKH = _eye(self.n) - K @ H
         P = IKH @ P @ IKH.T + (K @ R) @ K.T                      # eq. 16, Joseph form
@@ -354,6 +359,28 @@ class InsFilter:
         if self.recorder is not None:      # post-processing (canav.post.recorder)
             self.recorder.updated(self, prior, dx)
         return UpdateResult(True, nis, m, dx=dx, innovation=z, s_diag=S.diagonal().copy())
+
+    @staticmethod
+    def _conditioned_gain(P: np.ndarray, H: np.ndarray, R: np.ndarray, hold) -> np.ndarray:
+        """Gain of the states not in `hold` for a filter that knows the held ones
+        (eq. 14 with P conditioned on them and their columns of H dropped); zero rows
+        for the held states."""
+        n = P.shape[0]
+        h = np.zeros(n, dtype=bool)
+        h[np.asarray(hold, dtype=int) if not isinstance(hold, slice) else np.arange(n)[hold]] = True
+        e = ~h
+        Pee = P[np.ix_(e, e)]
+        Peh = P[np.ix_(e, h)]
+        Phh = P[np.ix_(h, h)]
+        try:
+            Pc = Pee - Peh @ np.linalg.solve(Phh, Peh.T)
+        except np.linalg.LinAlgError:
+            Pc = Pee
+        He = H[:, e]
+        PcHt = Pc @ He.T
+        K = np.zeros((n, H.shape[0]))
+        K[e, :] = PcHt @ np.linalg.inv(He @ PcHt + R)
+        return K
 
     # ------------------------------------------------------------- integrity
     def check(self, full: bool = True) -> bool:

@@ -223,3 +223,39 @@ def test_a_new_block_anywhere_moves_no_other_entry(monkeypatch):
                   lambda lay: M.pitch_heading(lay, -0.03, 2.5, 2.5, 0.01, -0.03, 0.01)[1]):
         np.testing.assert_array_equal(model(big)[:, keep], model(L))
         assert not model(big)[:, big.new_block].any()
+
+
+def test_consider_update_gain_is_that_of_a_filter_knowing_the_held_state():
+    """Hand-computed scalar case (docs/derivations/noise-latency-mount.md, "Consider
+    update"): position p (var 4) and latency tau (var 0.01 s^2, correlated with p),
+    one fix z = p - v dtau + w with v = 3 m/s, R = 1. The gain of p is that of the
+    filter which knows tau: with p conditioned on tau, P_p|tau = 4 - c^2 / 0.01,
+    K_p = P_p|tau / (P_p|tau + R); tau's gain is 0; P+ is the Joseph form with the
+    full P and H (the exact covariance for that gain) and the NIS uses the full S."""
+    lay = ins_layout_for(gyro_scale=False, latency=True)
+    kf = InsFilter(lay, ImuNoiseConfig(), np.full(lay.n, 1.0))
+    kf.P[:] = 0.0
+    np.fill_diagonal(kf.P, 1.0)
+    i, j = lay.comp("pos", N), lay.comp("latency", 0)
+    v, c = 3.0, -0.1
+    kf.P[i, i], kf.P[j, j], kf.P[i, j], kf.P[j, i] = 4.0, 0.01, c, c
+    H = np.zeros((1, lay.n))
+    H[0, i], H[0, j] = 1.0, -v
+    P = kf.P[np.ix_([i, j], [i, j])].copy()
+    h = np.array([1.0, -v])
+    res = kf.update(np.array([2.0]), H, np.array([1.0]), hold=[j])
+    p_cond = 4.0 - c * c / 0.01                      # 3.0
+    k = p_cond / (p_cond + 1.0)                      # 0.75
+    assert res.dx[i] == pytest.approx(2.0 * k)
+    assert res.dx[j] == 0.0
+    S = h @ P @ h + 1.0
+    assert res.nis == pytest.approx(4.0 / S)
+    IKH = np.eye(2) - np.outer([k, 0.0], h)
+    P_post = IKH @ P @ IKH.T + np.outer([k, 0.0], [k, 0.0]) * 1.0
+    assert kf.P[np.ix_([i, j], [i, j])] == pytest.approx(P_post)
+    # Monte Carlo: P+ is the covariance of the error left by that gain
+    rng = np.random.default_rng(5)
+    x = rng.multivariate_normal([0.0, 0.0], P, 200000)
+    w = rng.normal(0.0, 1.0, len(x))
+    e = x - np.outer(k * (x @ h + w), [1.0, 0.0])
+    assert np.cov(e.T) == pytest.approx(P_post, rel=0.02, abs=1e-4)
