@@ -56,9 +56,15 @@ imu-payload, foreign-id   1 % of the IMU's ARI/ACCS frames with a random payload
   faults reported in the status frame (PGN 65482 carries fault bits, not counts:
   the share of status frames with INPUT_ERRORS, IMU_DEGRADED or IMU_FAULT set
   must be > 0; the decoder's and navigator's counters are printed).
-latency   the navigator's latency estimate 2 minutes after the start of motion
-  within 5 ms of the simulated mean latency (read from the navigator's
-  attribute `gnss_latency` [s]; n/a while no such estimate is exposed).
+latency   the delay canav takes each fix to have (the pipeline's fix-time
+  mapping, canav.service.fix_time, plus the navigator's latency estimate, its
+  attribute `gnss_latency` [s]) against that fix's simulated latency, at the
+  fixes of the first 2 s from 2 minutes after the start of motion (median):
+  within 5 ms. (The mapping takes out the per-fix jitter; the navigator's
+  estimate is of the latency floor left, not of the mean latency.) The latency
+  sigma the navigator reports and the best any estimator could do on the run
+  (canav.eval.latency_bound) are printed beside it; n/a while no estimate is
+  exposed.
 paper     the clean paper scenario (canav.eval.evaluate, navigator fed directly,
   as its reference figures were measured): cross-track std <= 0.89 cm x 1.1,
   heading std <= 0.085 deg x 1.1.
@@ -162,6 +168,8 @@ class PipeRun:
     nav_stats: dict
     latency_at_2min: float | None
     gnss_latency_attr: str | None
+    latency_error_at_2min: float | None = None   # [s] delay taken minus true, fixes from 2 min on
+    latency_std_at_2min: float | None = None
 
 
 def _latency_attr(nav):
@@ -186,11 +194,20 @@ def pipeline_run(run, frames=None) -> PipeRun:
     t_probe = run.pass_times[0][0] + 120.0
     probe = {"value": None, "attr": None}
     epochs = 0
+    taken = []          # (t_receive, delay canav takes the fix to have) from t_probe on
 
     def feed():
         nonlocal epochs
+        last = None
         for m in frames:
             yield m
+            fl = pipe.fix_time.last
+            if fl is not last:
+                last = fl
+                if fl is not None and fl[0] >= t_probe and fl[0] < t_probe + 2.0:
+                    v = getattr(pipe.navigator, LATENCY_ATTRS[0], None)
+                    if v is not None:
+                        taken.append((fl[0], fl[1] + float(v)))
             if pipe.stats.imu_epochs != epochs:
                 epochs = pipe.stats.imu_epochs
                 sol = pipe.last_solution
@@ -199,12 +216,30 @@ def pipeline_run(run, frames=None) -> PipeRun:
                     name, v = _latency_attr(pipe.navigator)
                     probe["attr"] = name or ""
                     probe["value"] = None if v is None else float(v)
+                    sd = getattr(pipe.navigator, "latency_std", None)
+                    probe["std"] = None if sd is None else float(sd)
 
     out = list(run_frames(pipe, feed()))
     track = track_from_solutions(run, sols, cfg.nav_config, list(pipe.navigator.innovations))
     errs = compare(run, track, EvalOptions())
     return PipeRun(run, sols, track, errs, out, pipe.decoder.stats.summary(), dict(pipe.navigator.stats),
-                   probe["value"], probe["attr"] or None)
+                   probe["value"], probe["attr"] or None, _latency_error(run, taken), probe.get("std"))
+
+
+def _latency_error(run, taken) -> float | None:
+    """Median over the fixes in `taken` of (delay canav takes the fix to have) -
+    (its simulated latency); the fixes matched by receive time (simulated t_meas +
+    latency, the frame's time)."""
+    g = run.gnss_truth
+    if not taken or len(g["t_meas"]) == 0:
+        return None
+    t_rx = g["t_meas"] + g["latency"]
+    errs = []
+    for t, d in taken:
+        i = int(np.argmin(np.abs(t_rx - t)))
+        if abs(t_rx[i] - t) < 0.02:       # the fast packet's last frame: within a few ms of the fix's time
+            errs.append(d - float(g["latency"][i]))
+    return float(np.median(errs)) if errs else None
 
 
 # ----------------------------------------------------------------------------- truth helpers
@@ -351,6 +386,7 @@ def _tractor_figures(pr: PipeRun) -> dict:
             "cons": consistency(pr, m), "gnss_rate": pr.run.world.gnss_rate,
             "latency_true": float(np.mean(pr.run.gnss_truth["latency"])),
             "latency_est": pr.latency_at_2min, "latency_attr": pr.gnss_latency_attr,
+            "latency_error": pr.latency_error_at_2min, "latency_std": pr.latency_std_at_2min,
             "roll_handed": roll_handover_supported()}
 
 
@@ -506,9 +542,13 @@ def figures(by_case: dict[str, list], seeds_of: dict[str, list]) -> list[Check]:
             out.append(Check("latency", "latency estimate error after 2 min (largest)", None, "<=", 5.0, "ms",
                              "n/a: no latency estimate exposed (Navigator.gnss_latency)"))
         else:
-            errs = [abs(v - r["latency_true"]) * 1000 if v is not None else math.inf for v, r in zip(est, R)]
+            errs = [abs(r["latency_error"]) * 1000 if r.get("latency_error") is not None else math.inf for r in R]
+            note = (_per_seed(R, s, lambda r: 1000 * r["latency_true"], "{:.0f}") + " ms true (mean); "
+                    + "error " + " ".join(f"{x:.1f}" for x in errs) + " ms, reported sigma "
+                    + " ".join("-" if r.get("latency_std") is None else f"{1000 * r['latency_std']:.1f}" for r in R)
+                    + " ms")
             out.append(Check("latency", "latency estimate error after 2 min (largest)", max(errs), "<=", 5.0, "ms",
-                             _per_seed(R, s, lambda r: 1000 * r["latency_true"], "{:.0f}") + " ms true"))
+                             note))
     R = by_case.get("road")
     if R:
         s = seeds_of["road"]

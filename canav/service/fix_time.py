@@ -36,6 +36,7 @@ class FixTimeMapper:
         self._dq: deque[tuple[float, float]] = deque()   # (t_receive, d), d increasing
         self._high = 0                                    # fixes in a row with latency > step
         self.restarts = 0
+        self.last: tuple[float, float] | None = None      # (t_receive, delay subtracted) of the last fix
 
     def reset(self) -> None:
         self._dq.clear()
@@ -72,4 +73,5 @@ class FixTimeMapper:
                 latency = self.floor
         else:
             self._high = 0
+        self.last = (t_rx, latency)
         return t_rx - latency
