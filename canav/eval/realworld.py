@@ -86,7 +86,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from canav.eval import metrics as M
+from canav.eval import latency_bound, metrics as M
 from canav.eval.evaluate import EvalOptions, compare, parse_seeds, track_from_solutions
 
 DEG = 180.0 / math.pi
@@ -387,6 +387,7 @@ def _tractor_figures(pr: PipeRun) -> dict:
             "latency_true": float(np.mean(pr.run.gnss_truth["latency"])),
             "latency_est": pr.latency_at_2min, "latency_attr": pr.gnss_latency_attr,
             "latency_error": pr.latency_error_at_2min, "latency_std": pr.latency_std_at_2min,
+            "latency_bound": latency_bound.run_bound(pr.run, 120.0),
             "roll_handed": roll_handover_supported()}
 
 
@@ -546,7 +547,8 @@ def figures(by_case: dict[str, list], seeds_of: dict[str, list]) -> list[Check]:
             note = (_per_seed(R, s, lambda r: 1000 * r["latency_true"], "{:.0f}") + " ms true (mean); "
                     + "error " + " ".join(f"{x:.1f}" for x in errs) + " ms, reported sigma "
                     + " ".join("-" if r.get("latency_std") is None else f"{1000 * r['latency_std']:.1f}" for r in R)
-                    + " ms")
+                    + " ms, bound on any estimator's sigma (canav.eval.latency_bound) "
+                    + " ".join(f"{1000 * r['latency_bound']:.1f}" for r in R) + " ms")
             out.append(Check("latency", "latency estimate error after 2 min (largest)", max(errs), "<=", 5.0, "ms",
                              note))
     R = by_case.get("road")
