@@ -67,10 +67,11 @@ class Result:
 def _zero_latency(run, config: dict) -> dict:
     """The run's receiver has no latency floor (the clean scenarios): its GNSS
     configured as such, `latency: offset`, not the service default `auto`. What is
-    injected here are frame faults, not latency; auto's latency state is not
-    observable on the short run's straight start and its prior (0.1 s) costs the
-    along-track position there (p95 5.6 vs 1.7 cm, id-swap seed 1, measured on the
-    merged port branch)."""
+    injected here are frame faults, not latency. Under auto the short run's one slow
+    headland turn (0.7 m/s) leaves the latency estimate at -18.6 ms (sigma 13.3 ms)
+    for the true 0, and the along-track position pays it: id-swap seed 1 p95 5.8 cm
+    against 1.7 cm (measured with the consider update's conditioned gain, which made
+    auto equal to offset on straight starts; docs/derivations/noise-latency-mount.md)."""
     if run.config.gnss_latency != 0.0 or "sensors" in config:
         return config
     from canav.sim.runconfig import GNSS_SOURCE, IMU_SOURCE, SPEED_SOURCE

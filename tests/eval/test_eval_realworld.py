@@ -65,10 +65,12 @@ FIGURES = [
 # the figures of this run not reached yet (canav evaluate-real --short --seeds 1, defaults)
 MEASURED = {
     "HEAD_STD": "0.307 deg (the aliased vibration integrates as white gyro noise)",
-    "ALONG": "-3.7 cm",
-    "LAT": "21.7 ms off a 39 ms latency after 2 min (observable only in turns)",
+    "ALONG": "-2.7 cm (the latency error, 17.5 ms, times the speed)",
+    "LAT": ("17.5 ms off a 34 ms latency floor after 2 min, reported sigma 15.9 ms; no estimator's "
+            "sigma can be below 6.2 ms on this run (canav.eval.latency_bound)"),
     "R_GAP": "14.2 m (4 gaps, largest 17.3 m)",
-    "R_MEAN": "11.0 cm",
+    "R_MEAN": ("11.9 cm (2.1 cm with the latency given exactly: the latency estimate, 41 ms for 30, "
+               "is bent by the NHC in the sideslipping turns)"),
     "STEP": "6.8 s",
     "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm)",
     "F_P95": "9.1 cm (mean 3.5 cm, max 18.3 cm)",

@@ -35,13 +35,13 @@ def horizontal_errors(run, positions, t0):
 
 
 def test_end_to_end_position_against_truth(short_run, short_frames, run_config):
-    # latency: offset, not the service default auto: this simulated receiver's latency
-    # floor is known to be zero, and on this 40 s straight start (no turn) auto's
-    # latency state is never observable and its prior sigma (0.1 s) carries v sigma_tau
-    # into the along-track position (p95 7.0 cm against 1.9 cm with offset; measured
-    # on port after the nav10b merge)
+    # the service default latency: auto on a receiver whose latency floor is zero: on
+    # this 40 s straight start (no turn) the latency state is not observable and its
+    # estimate stays at its prior 0; the consider update's gain is that of a filter
+    # knowing it, so the position is as good as with `latency: offset` (before, with
+    # the Schmidt gain, p95 7.0 cm against 1.9 cm; docs/derivations/noise-latency-mount.md)
     pipe = Pipeline(run_config(sensors={"imu": {"sources": [IMU_SOURCE]}, "speed": {"sources": [SPEED_SOURCE]},
-                                        "gnss": {"sources": [GNSS_SOURCE], "latency": "offset"}}))
+                                        "gnss": {"sources": [GNSS_SOURCE]}}))
     out = list(run_frames(pipe, short_frames))
     pos = decode(out, J.PGN_POSITION_RAPID)
     err = horizontal_errors(short_run, pos, 1.7e9)
@@ -169,9 +169,8 @@ def test_second_node_sending_as_the_imu_is_locked_out_and_reported(short_run, sh
     frames of 15 s earlier, mid-way between the real epochs) interleaved with the real ones: the navigation stays
     as accurate as without it, the status line names the intruder and the
     status frame carries INPUT_ERRORS while it sends."""
-    # latency: offset (zero latency floor known; see test_end_to_end_position_against_truth)
     pipe = Pipeline(run_config(sensors={"imu": {"sources": None}, "speed": {"sources": [SPEED_SOURCE]},
-                                        "gnss": {"sources": [GNSS_SOURCE], "latency": "offset"}}))
+                                        "gnss": {"sources": [GNSS_SOURCE]}}))
     imu_pgns = (J.PGN_ARI, J.PGN_ACCS)
     real = [m for m in short_frames if J.pgn_of(m.arbitration_id) in imu_pgns]
     old = {}
@@ -242,10 +241,8 @@ def test_receive_clock_step_under_the_jump_limit_recovers(short_run, short_frame
         if m.timestamp >= t_step:
             m2.timestamp = m.timestamp + step
         frames.append(m2)
-    # latency: offset, the mapping under test (zero latency floor of the simulated
-    # receiver; see test_end_to_end_position_against_truth: auto costs p95 5.8 cm here)
     pipe = Pipeline(run_config(sensors={"imu": {"sources": [IMU_SOURCE]}, "speed": {"sources": [SPEED_SOURCE]},
-                                        "gnss": {"sources": [GNSS_SOURCE], "latency": "offset"}}))
+                                        "gnss": {"sources": [GNSS_SOURCE]}}))
     out = list(run_frames(pipe, frames))
     c = IDX.codec(J.PGN_POSITION_RAPID)
     err = []

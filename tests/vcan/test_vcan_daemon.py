@@ -41,9 +41,7 @@ def sim():
 def write_config(path: Path, run, **sections):
     cfg = config_for_run(run)
     d = {"bus": {"interface": "socketcan", "channel": CHANNEL},
-         # latency: offset, not the service default auto: this simulated receiver has no latency, and on
-         # its 30 s straight the latency state is never observable (tests/service/test_pipeline.py)
-         "sensors": {"imu": {"sources": [0x80]}, "gnss": {"sources": [0x1C], "latency": "offset"},
+         "sensors": {"imu": {"sources": [0x80]}, "gnss": {"sources": [0x1C]},
                      "speed": {"sources": [0xF0]}},
          "vehicle": {"imu": cfg.vehicle.imu, "antenna": cfg.vehicle.antenna},
          "guidance": {"line": cfg.guidance.line, "settings": {"swath_width": 6.0}},
