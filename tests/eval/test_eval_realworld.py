@@ -71,9 +71,11 @@ MEASURED = {
     "R_GAP": "14.2 m (4 gaps, largest 17.3 m)",
     "R_MEAN": ("11.9 cm (2.1 cm with the latency given exactly: the latency estimate, 41 ms for 30, "
                "is bent by the NHC in the sideslipping turns)"),
+    "BURST": ("8.8 cm: the INS coasting through the 2 s burst (every outlier rejected); a filter that "
+              "knows the latency (latency: offset with the true floor) moves 9.4 cm too; 4.5 cm before "
+              "the consider update's conditioned gain (the Schmidt gain's loose along-track)"),
     "STEP": "6.8 s",
     "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm)",
-    "F_P95": "9.1 cm (mean 3.5 cm, max 18.3 cm)",
 }
 
 
