@@ -42,6 +42,7 @@ import numpy as np  # noqa: E402
 
 from canav.eval import metrics as M  # noqa: E402
 from canav.eval.evaluate import compare, nav_config_for, parse_seeds, track_from_solutions  # noqa: E402
+from canav.eval.realworld import gnss_own_error  # noqa: E402
 from canav.post.smoothing import navigate_and_smooth  # noqa: E402
 from canav.sim.scenario import scenario, simulate  # noqa: E402
 
@@ -86,7 +87,9 @@ def _one(args):
             if e.t[i] >= t_next:
                 cps.append(i)
                 t_next = e.t[i] + CHECK_EVERY
+        lateral_gm, _ = gnss_own_error(run, e.t)
         r = {"xte": e.xte[m].tolist(), "heading": e.heading[m].tolist(),
+             "xte_beyond": (e.xte - lateral_gm)[m].tolist(),
              "nees_h_cp": e.nees_h[cps].tolist(), "nees_y_cp": nees_y[cps].tolist(),
              "nees_h_all": float(np.nanmean(e.nees_h[m])) if m.any() else math.nan,
              "gap_max": [o.max_during for o in e.outages], "gap_nees_cp": []}
@@ -160,6 +163,10 @@ def main(argv=None) -> int:
                          f"heading std {ys.std:.4f} deg, mean NEES_h (all samples) "
                          f"{np.nanmean([r[lab]['nees_h_all'] for r in rs]):.2f}")
             figs[f"{lab}_xte_std_cm"] = 100 * xs.std
+            xb = M.error_stats(np.concatenate([r[lab]["xte_beyond"] for r in rs]))
+            lines.append(f"  {'':9s} (second figure, not the target: cross-track beyond the simulated GNSS's own "
+                         f"Gauss-Markov lateral error, std {100 * xb.std:.3f} cm, p95 {100 * xb.p95:.2f} cm)")
+            figs[f"{lab}_xte_beyond_gm_std_cm"] = 100 * xb.std
             figs[f"{lab}_heading_std_deg"] = ys.std
         x = np.concatenate([r["smooth"]["xte"] for r in rs])
         y = np.concatenate([r["smooth"]["heading"] for r in rs])

@@ -36,7 +36,7 @@ from canav.nav.solution import NavState
 from canav.post.latency import seed_whole_log_latency
 from canav.post.logrun import LogRun, run_log
 from canav.post.recorder import FilterRecorder
-from canav.post.smoothing import NAV_BLOCKS, SmoothedTrack, smoothable, smooth_solutions
+from canav.post.smoothing import NAV_BLOCKS, SmoothedTrack, smooth_solutions
 from canav.service.config import Config, load_line
 from canav.bus.candump import CandumpWriter
 from canav.userfiles import AtomicOutput
@@ -226,7 +226,6 @@ def postprocess(input_path: str | Path, config: Config, out_stem: str | Path,
         nav.imu = imu_rec
 
     d_min = []
-    config = dataclasses.replace(config, nav_config=smoothable(config.nav_config))
     fwd = run_log(input_path, config, None, channel=channel, navigator_hook=hook,
                   pipeline_hook=lambda pipe: d_min.append(seed_whole_log_latency(pipe, input_path)))
     if fwd.frames_in == 0:

@@ -132,50 +132,67 @@ def smooth_solutions(sols: list, rec: FilterRecorder, layout) -> SmoothedTrack:
     return SmoothedTrack(out, smoothed, err, sigma, blocks, steps, N, int(np.sum(~link[1:])), gb_sigma)
 
 
+def vehicle_attitude_map(C_bn: np.ndarray, b: dict, n: int) -> np.ndarray:
+    """A (3 x n): the error of the solution's (vehicle) attitude from the error state,
+    psi = A e (nav-frame rotation vector, the attitude-error convention).
+
+    Without a mount block psi = phi. With it, the INS body b is rotated from the
+    vehicle v by the residual mu (x^b = (I - [mu x]) x^v), so C_v^n = C_b^n (I - [mu x])
+    and psi = phi - C_b^n (0, mu_pitch, mu_yaw) (docs/derivations/smoother.md,
+    section 4, and noise-latency-mount.md, "Mount residual")."""
+    A = np.zeros((3, n))
+    att = b["att"]
+    A[:, att] = np.eye(3)
+    if "mount" in b:
+        A[:, b["mount"]] = -C_bn[:, 1:3]
+    return A
+
+
 def _corrected(s: NavSolution, e: np.ndarray, P: np.ndarray, b: dict) -> NavSolution:
     att, vel, pos = b["att"], b["vel"], b["pos"]
-    phi, dv, dr = e[att], e[vel], e[pos]
+    dv, dr = e[vel], e[pos]
     rm, rn = earth.radii(s.lat)
     lat = s.lat - float(dr[0]) / (rm + s.height)
     lon = s.lon - float(dr[1]) / ((rn + s.height) * math.cos(s.lat))
     h = s.height + float(dr[2])
-    # C_b^n(true) = (I + [phi x]) C_b^n(computed), as Strapdown.correct
+    # the forward solution's attitude is the INS body's, whose mount estimate is zero
+    # after every feedback: the vehicle's error psi = A e (mount residual included)
+    C_bn = attitude.euler_to_dcm(s.roll, s.pitch, s.yaw)
+    A = vehicle_attitude_map(C_bn, b, e.shape[0])
+    psi = A @ e
+    # C_v^n(true) = (I + [psi x]) C_v^n(computed), as Strapdown.correct
     q = attitude.euler_to_quat(s.roll, s.pitch, s.yaw)
-    qs = attitude.quat_normalise(attitude.quat_multiply(attitude.rotvec_to_quat(phi), q))
+    qs = attitude.quat_normalise(attitude.quat_multiply(attitude.rotvec_to_quat(psi), q))
     roll, pitch, yaw = attitude.dcm_to_euler(attitude.quat_to_dcm(qs))
     yaw = yaw % (2.0 * math.pi)
     # the sensor states are the residual errors of the corrected outputs: estimate + residual
     dw = e[b["gyro_bias"]] + e[b["gyro_markov"]]
-    pa = P[att, att]
+    rates = np.asarray(s.rates, dtype=float) - dw
+    accel = np.asarray(s.accel, dtype=float).copy()
+    if "mount" in b:
+        # body (INS) axes -> vehicle axes: x^v = (I + [mu x]) x^b
+        Rv = np.eye(3) + attitude.skew(np.array([0.0, *e[b["mount"]]]))
+        rates, accel = Rv @ rates, Rv @ accel
+    pa = A @ P @ A.T
     J = euler_jacobian(pitch, yaw)
     return NavSolution(
         t=s.t, state=s.state, flags=s.flags, lat=lat, lon=lon, height=h,
         vel_ned=np.asarray(s.vel_ned, dtype=float) - dv, roll=roll, pitch=pitch, yaw=yaw,
-        rates=np.asarray(s.rates, dtype=float) - dw, accel=np.asarray(s.accel, dtype=float).copy(),
+        rates=rates, accel=accel,
         pos_cov_ned=P[pos, pos].copy(), vel_std=np.sqrt(np.maximum(np.diag(P[vel, vel]), 0.0)),
-        att_cov=pa.copy(), euler_std=np.sqrt(np.maximum(np.diag(J @ pa @ J.T), 0.0)),
-        pos_att_cov=P[pos, att].copy(),
+        att_cov=pa, euler_std=np.sqrt(np.maximum(np.diag(J @ pa @ J.T), 0.0)),
+        pos_att_cov=P[pos, :] @ A.T,
         gyro_bias=np.asarray(s.gyro_bias, dtype=float) + dw,
         accel_bias=np.asarray(s.accel_bias, dtype=float) + e[b["accel_bias"]],
         gnss_age=s.gnss_age, fix_method=s.fix_method, coast_time=s.coast_time, fading_factor=s.fading_factor)
 
 
-def smoothable(nav_cfg):
-    """The navigation configuration of a forward pass that the smoother can follow:
-    without the mount-residual states. Their feedback rotates the IMU input and the
-    INS attitude outside the error state's navigation blocks (canav.nav.aiding,
-    _feed_mount), which the RTS pass does not model: with them the smoothed heading
-    std was 4x the forward one (short seed 3 with a 15 s gap, 0.52 vs 0.12 deg)."""
-    import dataclasses
-    return dataclasses.replace(nav_cfg, mount_states=False) if nav_cfg.mount_states else nav_cfg
-
-
 def navigate_and_smooth(samples, nav_cfg) -> tuple[list, SmoothedTrack, object]:
     """A fresh Navigator over `samples` (time order, as the pipeline would give
     them) with a recorder, then the smoother: (forward solutions, smoothed
-    track, navigator). The mount states are off (smoothable)."""
+    track, navigator)."""
     from canav.nav.navigator import Navigator
-    nav = Navigator(smoothable(nav_cfg))
+    nav = Navigator(nav_cfg)
     rec = FilterRecorder().attach(nav)
     sols = []
     for s in samples:
