@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Speed-up of `canav batch` over one worker, and the byte-for-byte check.
 
-    python tools/bench_batch.py [--logs 50] [--duration 40] [--workers 1,2] [--dask] [--repeat 3]
+    python tools/bench_batch.py [--logs 50] [--duration 40] [--workers 1,N] [--dask] [--repeat 3]
 
 Simulates --logs short field runs ('short' scenario, seeds 1..N, cut to
 --duration s, 10 Hz IMU and RTK) as candump logs, then runs the batch with each
-worker count (1 = in this process, no pool) and, with --dask, on a local Dask
+worker count (1 = in this process, no pool; by default 1 and N = the CPUs this
+process may use) and, with --dask, on a local Dask
 cluster of the largest worker count (processes on 127.0.0.1). Prints the wall
 time, logs/s, frames/s and the speed-up over one worker, and checks that every
 output log of every run equals `canav replay` of that log alone, byte for byte.
@@ -64,13 +65,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--logs", type=int, default=50)
     ap.add_argument("--duration", type=float, default=40.0, help="s of each simulated log")
-    ap.add_argument("--workers", default="1,2", help="worker counts to time (1 = in this process)")
+    ap.add_argument("--workers", default=None,
+                    help="worker counts to time, e.g. 1,2,4 (1 = in this process; default 1 and the available CPUs)")
     ap.add_argument("--dask", action="store_true", help="also on a local Dask cluster")
     ap.add_argument("--keep", help="keep the logs and outputs in this directory")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds (the median is printed)")
     args = ap.parse_args(argv)
-    counts = [int(x) for x in args.workers.split(",")]
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    counts = [int(x) for x in args.workers.split(",")] if args.workers else sorted({1, max(cpus, 2)})
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="canav-bench-batch-"))
     work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -86,7 +88,7 @@ def main(argv=None) -> int:
     cfg = work / "canav.yaml"
     logs = find_logs(str(work / "logs" / "**" / "*.log"))
     print(f"{len(logs)} simulated logs of {args.duration:g} s in {time.perf_counter() - t0:.1f} s; "
-          f"{cpus} CPUs available to this process (os.sched_getaffinity)")
+          f"{cpus} CPUs available to this process (os.sched_getaffinity; {os.cpu_count()} on the host)")
     # the reference: each log alone through canav replay
     ref = {}
     for p, name in logs:
@@ -96,8 +98,10 @@ def main(argv=None) -> int:
         ref[name] = o.read_bytes()
     engines = [(f"{w} worker{'s' if w > 1 else ''}" + (" (in process)" if w == 1 else " (process pool)"),
                 dict(workers=w)) for w in counts]
+    nworkers = {label: kw["workers"] for label, kw in engines}
     if args.dask:
         engines.append((f"Dask LocalCluster, {max(counts)} worker processes", "dask"))
+        nworkers[engines[-1][0]] = max(counts)
     walls = {label: [] for label, _ in engines}
     cpus_used = {label: [] for label, _ in engines}
     same = {label: 0 for label, _ in engines}
@@ -151,6 +155,10 @@ def main(argv=None) -> int:
         print(f"{label:40s} {w:8.2f} {c:7.1f} {len(logs) / w:8.2f} {frames / w:10,.0f} {base / w:8.2f}x  "
               f"{same[label]}/{len(logs) * len(walls[label])}  ({', '.join(f'{x:.1f}' for x in walls[label])})")
     print("CPU s: user + system time of this process and its workers (the Dask workers' own) during the batch")
+    for label, _ in engines[1:]:
+        w = float(np.median(walls[label]))
+        print(f"speed-up: {label}: median {w:.2f} s against 1 worker's {base:.2f} s = {base / w:.2f}x "
+              f"on {cpus} available CPUs (at most {min(cpus, nworkers[label])}x)")
     if os.path.exists("/proc/sys/kernel/sched_autogroup_enabled") and \
             open("/proc/sys/kernel/sched_autogroup_enabled").read().strip() == "1":
         print("note: the kernel's autogroup scheduling is on: all the processes of this session share one "

@@ -7,8 +7,11 @@ Two scenarios, the navigator at its defaults (canav.eval.evaluate.nav_config_for
 the forward pass and the Rauch-Tung-Striebel smoother of canav.post over it:
 
 * "paper" (RTK, 10 Hz IMU, four passes): the cross-track estimation error of the
-  control point, std (target <= 0.5 cm); heading error std (<= 0.05 deg); the
-  NEES of the smoothed horizontal position (2 dof) and heading (1 dof);
+  control point, std (target <= 0.5 cm), beside the best any smoother could
+  reach on the same world (canav.post.xte_bound, docs/derivations/smoother.md
+  section 7) and, as a second figure, the error beyond the simulated GNSS's own
+  Gauss-Markov lateral error; heading error std (<= 0.05 deg); the NEES of the
+  smoothed horizontal position (2 dof) and heading (1 dof);
 * "outage30" (a 30 s GNSS gap mid-pass, wheel speed): the largest horizontal
   error of the navigator position in the gap, forward and smoothed (target: the
   smoother's at least 3 times smaller), and the smoothed NEES in the gap.
@@ -44,6 +47,7 @@ from canav.eval import metrics as M  # noqa: E402
 from canav.eval.evaluate import compare, nav_config_for, parse_seeds, track_from_solutions  # noqa: E402
 from canav.eval.realworld import gnss_own_error  # noqa: E402
 from canav.post.smoothing import navigate_and_smooth  # noqa: E402
+from canav.post.xte_bound import bound_for  # noqa: E402
 from canav.sim.scenario import scenario, simulate  # noqa: E402
 
 DEG = 180.0 / math.pi
@@ -74,6 +78,10 @@ def _one(args):
     sols, st, _ = navigate_and_smooth(run.samples, ncfg)
     wall = time.perf_counter() - t0
     out = {"seed": seed, "wall": wall, "steps": st.n_steps, "unlinked": st.n_unlinked}
+    if name == "paper":
+        # the ideal smoother on this world's true error model (canav.post.xte_bound)
+        sig, n, _ = bound_for(run)
+        out["bound"] = (sig * sig * n, n)
     for lab, ss in (("fwd", sols), ("smooth", st.solutions)):
         tr = track_from_solutions(run, ss, ncfg)
         e = compare(run, tr)
@@ -170,7 +178,13 @@ def main(argv=None) -> int:
             figs[f"{lab}_heading_std_deg"] = ys.std
         x = np.concatenate([r["smooth"]["xte"] for r in rs])
         y = np.concatenate([r["smooth"]["heading"] for r in rs])
-        check("smoothed cross-track estimation error std", 100 * M.error_stats(x).std, "<=", 0.5, "cm")
+        xs_std = 100 * M.error_stats(x).std
+        check("smoothed cross-track estimation error std", xs_std, "<=", 0.5, "cm")
+        bound = 100 * math.sqrt(sum(r["bound"][0] for r in rs) / sum(r["bound"][1] for r in rs))
+        figs["xte_bound_cm"] = bound
+        lines.append(f"  best achievable smoothed cross-track std on this world (ideal smoother, "
+                     f"canav.post.xte_bound): {bound:.3f} cm; target <= 0.5 cm; measured {xs_std:.3f} cm"
+                     + (": the target is below the bound" if bound > 0.5 else ""))
         check("smoothed heading error std", M.error_stats(y).scaled(DEG).std, "<=", 0.05, "deg")
         for key, dof, what in (("nees_h_cp", 2, "horizontal position"), ("nees_y_cp", 1, "heading")):
             for lab in ("fwd", "smooth"):

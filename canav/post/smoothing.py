@@ -149,7 +149,7 @@ def vehicle_attitude_map(C_bn: np.ndarray, b: dict, n: int) -> np.ndarray:
 
 
 def _corrected(s: NavSolution, e: np.ndarray, P: np.ndarray, b: dict) -> NavSolution:
-    att, vel, pos = b["att"], b["vel"], b["pos"]
+    vel, pos = b["vel"], b["pos"]
     dv, dr = e[vel], e[pos]
     rm, rn = earth.radii(s.lat)
     lat = s.lat - float(dr[0]) / (rm + s.height)

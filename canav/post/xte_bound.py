@@ -62,7 +62,7 @@ class LateralModel:
     pos0_std: float = 10.0                  # prior of the position error [m]
 
     @classmethod
-    def from_sim(cls, imu, gnss, **kw) -> "LateralModel":
+    def from_sim(cls, imu, gnss, **kw) -> LateralModel:
         """From canav.sim.sensors ImuConfig and GnssConfig."""
         return cls(imu.gyro_noise_density, imu.gyro_markov_sigma, imu.gyro_markov_tau,
                    gnss.white_std, gnss.correlated_std, gnss.correlated_tau, **kw)
