@@ -182,8 +182,11 @@ def main(argv=None) -> int:
         check("smoothed cross-track estimation error std", xs_std, "<=", 0.5, "cm")
         bound = 100 * math.sqrt(sum(r["bound"][0] for r in rs) / sum(r["bound"][1] for r in rs))
         figs["xte_bound_cm"] = bound
-        lines.append(f"  best achievable smoothed cross-track std on this world (ideal smoother, "
-                     f"canav.post.xte_bound): {bound:.3f} cm; target <= 0.5 cm; measured {xs_std:.3f} cm"
+        xs_rms = 100 * M.error_stats(x).rms
+        figs["smooth_xte_rms_cm"] = xs_rms
+        lines.append(f"  best achievable smoothed cross-track RMS on this world (ideal smoother, "
+                     f"canav.post.xte_bound): {bound:.3f} cm; target (std) <= 0.5 cm; measured std {xs_std:.3f} cm, "
+                     f"RMS {xs_rms:.3f} cm"
                      + (": the target is below the bound" if bound > 0.5 else ""))
         check("smoothed heading error std", M.error_stats(y).scaled(DEG).std, "<=", 0.05, "deg")
         for key, dof, what in (("nees_h_cp", 2, "horizontal position"), ("nees_y_cp", 1, "heading")):
