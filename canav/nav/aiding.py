@@ -410,6 +410,8 @@ class InsAiding:
         P[:, L.gnss_bias] = 0.0
         P[L.gnss_bias, L.gnss_bias] = np.diag(self.gnss_bias_std ** 2)
         self._cache = None
+        if self.kf.recorder is not None:       # post-processing: the block starts again (canav.post.recorder)
+            self.kf.recorder.restarted(self.kf, L.gnss_bias)
 
     def _fix_accepted(self, f: GnssFix, tm: float, sh: float, sv: float) -> None:
         self.monitor.accepted()

@@ -6,6 +6,9 @@ navigator hands it to each error-state filter it creates, and the filter calls
     propagated(filter, Phi, dt)      after every covariance propagation (P in filter.P)
     updated(filter, P_prior, dx)     after every accepted update (P after it in filter.P)
 
+and the navigator calls `restarted(filter, block)` when it re-sets a block of the
+state (canav.nav.aiding.InsAiding.reset_gnss_bias).
+
 A *step* begins at each propagation and holds the updates until the next one
 (canav.post.smoother). `n_sol` is the number of navigator solutions returned so
 far, kept by the caller (`count_solution()` after each one): an event recorded
@@ -68,6 +71,18 @@ class FilterRecorder:
 
     def propagated(self, kf, phi, dt: float) -> None:
         self._new_step(kf, phi, linked=kf is self._kf)
+
+    def restarted(self, kf, block: slice) -> None:
+        """The filter re-set the states of `block`: their nominal and covariance start
+        again as a new error process, independent of the past (the GNSS bias at a
+        fix-type change). A step of its own whose transition is the identity with
+        those rows zero: the other states stay linked across it, the re-set ones
+        are cut off from the past (docs/derivations/smoother.md, section 2a)."""
+        if kf is not self._kf:
+            return                         # no step of this filter yet: nothing to link
+        phi = np.eye(kf.n)
+        phi[block, :] = 0.0
+        self._new_step(kf, phi, linked=True)
 
     def updated(self, kf, p_prior, dx) -> None:
         if kf is not self._kf:             # an update before the new filter's first propagation

@@ -12,7 +12,7 @@ from canav.eval.evaluate import compare, nav_config_for, track_from_solutions
 from canav.nav import attitude
 from canav.nav.navigator import Navigator
 from canav.post.recorder import FilterRecorder
-from canav.post.smoothing import smooth_solutions
+from canav.post.smoothing import navigate_and_smooth, smooth_solutions
 from canav.samples import ImuSample
 from canav.sim.scenario import scenario, simulate
 
@@ -82,3 +82,21 @@ def test_whole_log_latency_is_used_from_the_first_fix(mounted):
     assert np.sqrt(np.mean((tau[early] - truth) ** 2)) > 0.03       # forward: still near its 0 prior
     assert np.max(np.abs(tau_s[early] - truth)) < 0.015
     assert np.all(np.abs(tau_s[early] - truth) < 3.0 * sig_s[early])
+
+
+def test_a_fix_type_change_restarts_the_gnss_bias_without_cutting_the_log():
+    """RTK float and back: the filter re-sets its GNSS-bias block (another error
+    process). The recorder makes that a step whose transition cuts only that block
+    off from the past, so every other state stays linked across it (without it the
+    implied process noise is indefinite and the whole step is not linked)."""
+    run = simulate(scenario("short", seed=4, float_spells=(((1, 0.3), 20.0),)))
+    cfg = nav_config_for(run)
+    fwd, st, nav = navigate_and_smooth(run.samples, cfg)
+    assert nav.layout.gnss_bias is not None
+    assert st.n_unlinked == 0 and st.steps.gains_clipped == 0
+    assert int(np.sum(~st.steps.linked[:-1])) <= 1       # the first step only (before the first link)
+    fe = compare(run, track_from_solutions(run, fwd, cfg))
+    se = compare(run, track_from_solutions(run, st.solutions, cfg))
+    m = fe.gnss_mask
+    assert np.nanstd(se.xte[m]) < 0.7 * np.nanstd(fe.xte[m])
+    assert np.nanstd(se.heading[m]) < 0.7 * np.nanstd(fe.heading[m])
