@@ -19,10 +19,11 @@ of the control point's cross-track position on that world:
 - the GNSS fixes (at the simulated fix times, none in an outage) are the
   antenna's position plus the simulator's error: white (sigma_w per axis) plus
   first-order Gauss-Markov (sigma_c, tau_c per axis), GnssConfig's values;
-- the lever arm antenna -> control point is known; the control point's
-  horizontal error is dr + psi (-d_E, d_N) with d the lever arm in NED.
+- the lever arm control point -> antenna is known: with dr the control point's
+  position error the antenna's is dr + psi (-l_E, l_N), l the lever arm in NED.
 
-Error states [dr_N, dr_E, psi, b_z, c_N, c_E]; measurements z = dr + c + w.
+Error states [dr_N, dr_E, psi, b_z, c_N, c_E] (dr of the control point, whose
+velocity the constraint holds); measurements z = dr + psi (-l_E, l_N) + c + w.
 Discretised exactly at the GNSS interval (the noise integral by quadrature), filtered forward and
 smoothed backward (Rauch-Tung-Striebel); the figure is the root of the mean
 posterior lateral variance over the evaluation's epochs (the expected sample
@@ -116,15 +117,19 @@ def discretise(m: LateralModel, vn: float, ve: float, dt: float) -> tuple[np.nda
     return _transition(m, vn, ve, dt), 0.5 * (Qd + Qd.T)
 
 
-def smoothed_covariance(m: LateralModel, dt: float, vel_ne: np.ndarray, fix: np.ndarray) -> np.ndarray:
+def smoothed_covariance(m: LateralModel, dt: float, vel_ne: np.ndarray, fix: np.ndarray,
+                        lever_ne: np.ndarray | None = None) -> np.ndarray:
     """Posterior (smoothed) covariance of the ideal smoother's state at every epoch.
 
     Parameters
     ----------
     m : the error model
     dt : epoch interval [s] (the GNSS interval)
-    vel_ne : (K, 2) true horizontal velocity (north, east) at the epochs [m/s]
+    vel_ne : (K, 2) true horizontal velocity (north, east) of the point whose
+        position error is dr [m/s]
     fix : (K,) bool, a GNSS fix at epoch k
+    lever_ne : (K, 2) horizontal lever arm from that point to the antenna, NED
+        [m] (None: the fixes measure that point)
 
     Returns
     -------
@@ -153,9 +158,13 @@ def smoothed_covariance(m: LateralModel, dt: float, vel_ne: np.ndarray, fix: np.
             phis[k] = np.eye(_N)
         pp[k] = P
         if fix[k]:
-            S = _H @ P @ _H.T + R
-            Kg = np.linalg.solve(S, _H @ P).T
-            IKH = np.eye(_N) - Kg @ _H
+            H = _H
+            if lever_ne is not None:
+                H = _H.copy()
+                H[0, 2], H[1, 2] = -lever_ne[k, 1], lever_ne[k, 0]     # psi turns the lever arm
+            S = H @ P @ H.T + R
+            Kg = np.linalg.solve(S, H @ P).T
+            IKH = np.eye(_N) - Kg @ H
             P = IKH @ P @ IKH.T + Kg @ R @ Kg.T          # Joseph form
         pf[k] = 0.5 * (P + P.T)
     ps = np.empty_like(pf)
@@ -171,8 +180,9 @@ def smoothed_covariance(m: LateralModel, dt: float, vel_ne: np.ndarray, fix: np.
 
 
 def lateral_variance(ps: np.ndarray, lever_ne: np.ndarray, normal_ne) -> np.ndarray:
-    """Posterior variance of the control point's cross-track error at every epoch:
-    e = n . (dr + psi (-d_E, d_N)), d = lever_ne (K, 2) antenna -> control point."""
+    """Posterior variance of a point's cross-track error at every epoch:
+    e = n . (dr + psi (-d_E, d_N)), d = lever_ne (K, 2) from the point of dr to it
+    (zero for the point of dr itself)."""
     lever_ne = np.asarray(lever_ne, dtype=float)
     n = np.asarray(normal_ne, dtype=float)
     a = np.zeros((len(ps), _N))
@@ -195,18 +205,17 @@ def run_bound(run, model: LateralModel | None = None, white_rtk: bool = False):
     t0, t1 = float(run.truth.t[0]), float(run.truth.t[-1])
     t = np.arange(math.ceil(t0 / dt) * dt, t1 + 1e-9, dt)
     tr = run.truth.at(t)
-    vel = np.asarray(tr.ant_vel_ned, dtype=float)[:, :2]
+    vel = np.asarray(tr.cp_vel_ned, dtype=float)[:, :2]     # the constraint's point: the control point
     fix = np.ones(len(t), dtype=bool)
     for (a, d) in run.outages:
         fix &= ~((t >= a) & (t < a + d))
-    ps = smoothed_covariance(model, dt, vel, fix)
-    # antenna -> control point in NED (body FRD levers are control point -> sensor)
+    # control point -> antenna in NED (antenna_lever: body FRD; level: the yaw turns it)
     la = np.asarray(cfg.antenna_lever, dtype=float)
-    lever_b = -la
     cy, sy = np.cos(tr.yaw), np.sin(tr.yaw)
-    lever_ne = np.stack([cy * lever_b[0] - sy * lever_b[1], sy * lever_b[0] + cy * lever_b[1]], axis=1)
+    lever_ne = np.stack([cy * la[0] - sy * la[1], sy * la[0] + cy * la[1]], axis=1)
+    ps = smoothed_covariance(model, dt, vel, fix, lever_ne)
     th = run.line.heading
-    var = lateral_variance(ps, lever_ne, (-math.sin(th), math.cos(th)))
+    var = lateral_variance(ps, np.zeros((len(t), 2)), (-math.sin(th), math.cos(th)))
     return t, var, model
 
 
