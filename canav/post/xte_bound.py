@@ -259,7 +259,7 @@ def main(argv=None) -> int:
         var += sig * sig * n
         n_all += n
     print(f"{a.scenario}, seeds {a.seeds}{', white RTK' if a.white_rtk else ''}: best achievable smoothed "
-          f"cross-track std {100 * math.sqrt(var / n_all):.3f} cm (target <= 0.5 cm)\n  model: {model}")
+          f"cross-track RMS {100 * math.sqrt(var / n_all):.3f} cm (target: std <= 0.5 cm)\n  model: {model}")
     return 0
 
 
