@@ -48,7 +48,10 @@ road      ("road": 100 Hz IMU, 4 Hz RTK, 30 ms latency, ten 15 s gaps, sideslip)
 burst     a 2 s burst of 0.5 m outliers, each fix in its own direction: the
   control point moves < 5 cm against the same run without the burst.
 step      a genuine 0.3 m step of every fix: followed within 2 s (the control point
-  stays within 5 cm of the true one plus the step from then on, for 20 s).
+  stays within 5 cm of the same run's without the step plus the step from then
+  on, for 20 s: as for the burst, the navigation's own error in this world is
+  taken out; the time to be within 5 cm of the true control point plus the
+  step is printed beside it).
 imu-payload, foreign-id   1 % of the IMU's ARI/ACCS frames with a random payload;
   1 % of sensor frames with another sensor's identifier: horizontal error p95
   with RTK <= 5 cm; no output field out of its valid range (every frame canav
@@ -341,6 +344,35 @@ def _cut_after(cfg, t_event_of, margin):
     return run
 
 
+def _follow_time(tr, ref, ref_t, t_s: float, d_s) -> float:
+    """Seconds after t_s from which the control point of track `tr` stays
+    within 5 cm of the reference's control point plus the step d_s (N, E) for
+    20 s. ref: a control-point track at the times ref_t (cp_lat, cp_lon, cp_h):
+    the same run without the step (the navigation's own error in that world
+    taken out, as for the burst), or the truth sampled at tr.t. 0 when it never
+    leaves, inf when it is not within 5 cm at the end of the 20 s."""
+    from canav.nav import earth
+    ref_t = np.asarray(ref_t, dtype=float)
+    idx = np.nonzero((tr.t >= t_s) & (tr.t <= t_s + 20.0))[0]
+    if len(idx) == 0:
+        return math.nan
+    dev = np.full(len(idx), np.inf)
+    for k, i in enumerate(idx):
+        j = int(np.searchsorted(ref_t, tr.t[i]))
+        if j >= len(ref_t) or abs(ref_t[j] - tr.t[i]) > 1e-6:
+            continue                              # no reference epoch at this time
+        if math.isfinite(tr.cp_lat[i]) and math.isfinite(float(ref.cp_lat[j])):
+            d = earth.geodetic_difference_ned(tr.cp_lat[i], tr.cp_lon[i], tr.cp_h[i],
+                                              float(ref.cp_lat[j]), float(ref.cp_lon[j]), float(ref.cp_h[j]))
+            dev[k] = math.hypot(d[0] - d_s[0], d[1] - d_s[1])
+    bad = np.nonzero(~(dev < 0.05))[0]
+    if len(bad) == 0:
+        return 0.0
+    if bad[-1] == len(idx) - 1:
+        return math.inf
+    return float(tr.t[idx[bad[-1] + 1]] - t_s)
+
+
 def _tractor_figures(pr: PipeRun) -> dict:
     e = pr.errs
     m = e.gnss_mask
@@ -416,27 +448,12 @@ def task(args) -> tuple:
     elif case == "step":
         cfg = _scenario("tractor-step", seed, short)
         run = _cut_after(cfg, lambda r: r.steps[0][0], 25.0)
-        pr = pipeline_run(run)
+        ref_run = simulate(run.config.replace(gnss_steps=()))
+        pr, ref = pipeline_run(run), pipeline_run(ref_run)
         t_s, d_s = run.steps[0]
-        tr, T = pr.track, run.truth.at(pr.track.t)
-        win = (tr.t >= t_s) & (tr.t <= t_s + 20.0)
-        idx = np.nonzero(win)[0]
-        dev = np.full(len(idx), np.inf)
-        for k, i in enumerate(idx):
-            if math.isfinite(tr.cp_lat[i]):
-                d = earth.geodetic_difference_ned(tr.cp_lat[i], tr.cp_lon[i], tr.cp_h[i],
-                                                  float(T.cp_lat[i]), float(T.cp_lon[i]), float(T.cp_h[i]))
-                dev[k] = math.hypot(d[0] - d_s[0], d[1] - d_s[1])
-        bad = np.nonzero(~(dev < 0.05))[0]
-        if len(idx) == 0:
-            follow = math.nan
-        elif len(bad) == 0:
-            follow = 0.0
-        elif bad[-1] == len(idx) - 1:
-            follow = math.inf
-        else:
-            follow = float(tr.t[idx[bad[-1] + 1]] - t_s)
-        res = {"follow": follow, "shifts": pr.nav_stats.get("shifts")}
+        res = {"follow": _follow_time(pr.track, ref.track, ref.track.t, t_s, d_s),
+               "follow_truth": _follow_time(pr.track, run.truth.at(pr.track.t), pr.track.t, t_s, d_s),
+               "shifts": pr.nav_stats.get("shifts"), "gnss_rate": run.world.gnss_rate}
     elif case == "paper":
         ev = evaluate("paper", [seed])       # always the full scenario: its reference is the full one
         res = {"xte": ev.runs[0].xte[ev.runs[0].gnss_mask], "heading": ev.runs[0].heading[ev.runs[0].gnss_mask]}
@@ -540,7 +557,12 @@ def figures(by_case: dict[str, list], seeds_of: dict[str, list]) -> list[Check]:
         s = seeds_of["step"]
         out.append(Check("step", "time to follow a genuine 0.3 m step (largest)",
                          float(np.max([r["follow"] for r in R])), "<=", 2.0, "s",
-                         _per_seed(R, s, lambda r: r["follow"], "{:.2f}") + " (inf: not within 5 cm in 20 s)"))
+                         _per_seed(R, s, lambda r: r["follow"], "{:.2f}") + " (inf: not within 5 cm in 20 s); GNSS "
+                         + " ".join(f"{r['gnss_rate']:g}" for r in R) + " Hz"))
+        out.append(Check("step", "time to be within 5 cm of the true control point plus the step (largest)",
+                         float(np.max([r["follow_truth"] for r in R])), "info", None, "s",
+                         _per_seed(R, s, lambda r: r["follow_truth"], "{:.2f}")
+                         + " (the navigation's own error in this world included)"))
     for c in ("imu-payload", "foreign-id"):
         R = by_case.get(c)
         if not R:

@@ -25,6 +25,22 @@ n - 2) when all of it lies along one direction, F(d, d (n - 2)) when it is
 isotropic; outliers on a circle of radius 0.5 m, each in its own direction, stay
 below). G beyond the F(1, n - 2) quantile of 1 - alpha: the innovations share a
 common offset.
+
+The F test needs the scatter from the window itself (n - 2 degrees of freedom):
+with fewer than 5 innovations it cannot decide at a small alpha, which at 1 Hz
+GNSS is 5 s. A second test with its own law needs no scatter estimate: the
+horizontal directions of the rejected innovations. Under "each points its own
+way" (the directions independent and uniform, whatever the magnitudes) the
+chance that n directions fit into an arc of w <= pi is exactly
+
+    P(arc <= w) = n (w / 2 pi)^(n - 1),
+
+so the smallest arc w that holds the n observed directions has the p-value
+n (w / 2 pi)^(n - 1); below alpha the innovations point one way: a common
+offset (decided from 3 innovations on: a 0.3 m step with 1 cm noise fits into
+about 3 deg). Each test has false-alarm probability alpha under its null; a
+verdict is consistent when either test is (at most 2 alpha per window). The
+decisions depend on the number of innovations, not on their rate.
 Pure numerics; the navigator decides what to do with the answer.
 """
 
@@ -45,9 +61,10 @@ class InnovationMonitorConfig:
     """Tunables of the rejected-innovation test."""
 
     alpha: float = 1e-4          # false-alarm probability of one test on zero-mean rejections
-    min_count: int = 5           # rejections before the first test (4 at least)
+    min_count: int = 5           # rejections before the first F test (4 at least)
     max_count: int = 10          # the window keeps the latest rejections ...
-    window: float = 5.0          # ... of at most this many seconds
+    window: float = 12.0         # ... of at most this many seconds (a staleness bound: 10 fixes at 1 Hz)
+    direction_test: bool = True  # the direction test from 3 rejections on (module doc)
 
     def __post_init__(self) -> None:
         require(self, positive=("window",), at_least_one=("min_count", "max_count"))
@@ -68,6 +85,8 @@ class Verdict:
     offset      the fitted offset at the latest rejection [m], in the innovations' axes
     rate        the fitted drift of the offset [m/s]
     scatter     RMS of the residuals around the line, in units of the fix noise
+    p_direction p-value of the horizontal directions under independent uniform
+                directions (NaN when not tested)
     """
 
     consistent: bool
@@ -78,6 +97,7 @@ class Verdict:
     offset: np.ndarray
     rate: np.ndarray
     scatter: float
+    p_direction: float = math.nan
 
 
 _LIMITS: dict = {}
@@ -94,9 +114,27 @@ def g_limit(alpha: float, n: int) -> float:
     return v
 
 
-def consistency_test(t, z, r, alpha: float) -> Verdict:
+def direction_p_value(z) -> float:
+    """p-value of the horizontal directions of innovations z (n x d, NE first)
+    under "independent directions, each uniform": n (w / 2 pi)^(n - 1) with w
+    the smallest arc that holds them all (1 when w > pi or n < 2)."""
+    z = np.asarray(z, dtype=float)
+    n = z.shape[0]
+    if n < 2:
+        return 1.0
+    a = np.sort(np.arctan2(z[:, 1], z[:, 0]))
+    gaps = np.diff(np.concatenate([a, a[:1] + 2.0 * math.pi]))
+    w = 2.0 * math.pi - float(gaps.max())          # the arc outside the largest gap
+    if w > math.pi:
+        return 1.0
+    return min(1.0, n * (w / (2.0 * math.pi)) ** (n - 1))
+
+
+def consistency_test(t, z, r, alpha: float, direction: bool = False, f_test: bool = True) -> Verdict:
     """Whether innovations z (n x d, metres) at times t (n) with fix noise
-    variances r (n x d, the diagonal of R) share a common offset (module doc)."""
+    variances r (n x d, the diagonal of R) share a common offset (module doc):
+    the F test (with `f_test`, from 4 innovations on) and, with `direction`,
+    the direction test of the horizontal components (from 2 on)."""
     t = np.asarray(t, dtype=float)
     z = np.asarray(z, dtype=float)
     s = np.sqrt(np.asarray(r, dtype=float))
@@ -111,8 +149,12 @@ def consistency_test(t, z, r, alpha: float) -> Verdict:
     s_ref = s.mean(axis=0)                               # back to metres with the window's mean sigma
     offset = (a + b * (t[-1] - t.mean())) * s_ref
     rate = b * s_ref
+    p_dir = direction_p_value(z) if direction and d >= 2 else math.nan
+    by_direction = bool(p_dir < alpha)
     if n < 4:
-        return Verdict(False, math.nan, lim, n, d, offset, rate, math.nan)
+        if by_direction:                                 # too few for a line: the offset is the mean
+            offset, rate = a * s_ref, np.zeros(d)
+        return Verdict(by_direction, math.nan, lim, n, d, offset, rate, math.nan, p_dir)
     rss = float(np.sum(e * e)) / (n - 2)
     scatter = math.sqrt(rss / d)
     aa = float(a @ a)
@@ -120,14 +162,15 @@ def consistency_test(t, z, r, alpha: float) -> Verdict:
         g = n * aa / rss
     else:
         g = math.inf if aa > 0.0 else 0.0                # a perfectly straight line
-    return Verdict(bool(g > lim), g, lim, n, d, offset, rate, scatter)
+    return Verdict(bool(f_test and g > lim) or by_direction, g, lim, n, d, offset, rate, scatter, p_dir)
 
 
 class InnovationMonitor:
     """The window of consecutive rejected position innovations and its test.
 
     `rejected(t, z, r)` after every rejected fix returns the Verdict once the
-    window holds min_count rejections (None before); `accepted()` after a fix
+    window holds 3 rejections (min_count without the direction test; None
+    before); the F test joins from min_count on. `accepted()` after a fix
     the gate let through, or after the filter acted on a consistent verdict,
     empties the window. Innovations of another dimension than the window's
     (a fix without height among fixes with height) restart it."""
@@ -162,11 +205,12 @@ class InnovationMonitor:
         w.append((float(t), z, r))
         while len(w) > c.max_count or (w and w[0][0] < t - c.window):
             w.popleft()
-        if len(w) < max(c.min_count, 4):
+        if len(w) < (min(3, c.min_count) if c.direction_test else max(c.min_count, 4)):
             return None
         self.tests += 1
         ts, zs, rs = zip(*w)
-        v = consistency_test(ts, np.array(zs), np.array(rs), c.alpha)
+        v = consistency_test(ts, np.array(zs), np.array(rs), c.alpha, c.direction_test,
+                             f_test=len(w) >= max(c.min_count, 4))
         if v.consistent:
             self.consistent += 1
         return v

@@ -12,7 +12,7 @@ import pytest
 from scipy.stats import binom, f as f_dist
 
 from canav.nav.innovation_monitor import (InnovationMonitor, InnovationMonitorConfig, consistency_test,
-                                          g_limit)
+                                          direction_p_value, g_limit)
 
 
 def _windows(rng, trials, n, d, draw):
@@ -125,7 +125,7 @@ def test_random_burst_is_never_taken_for_an_offset():
 
 
 def test_window_restarts_and_ignores_bad_input():
-    mon = InnovationMonitor(InnovationMonitorConfig(min_count=5))
+    mon = InnovationMonitor(InnovationMonitorConfig(min_count=5, direction_test=False))
     for k in range(4):
         assert mon.rejected(0.1 * k, [0.3, 0.0], [1e-4, 1e-4]) is None
     assert mon.rejected(0.5, [math.nan, 0.0], [1e-4, 1e-4]) is None and len(mon) == 4
@@ -134,7 +134,7 @@ def test_window_restarts_and_ignores_bad_input():
     assert len(mon) == 0
     # the window drops rejections older than `window` seconds
     for k in range(5):
-        mon.rejected(10.0 * k, [0.3, 0.0], [1e-4, 1e-4])
+        mon.rejected((mon.cfg.window + 0.5) * k, [0.3, 0.0], [1e-4, 1e-4])
     assert len(mon) == 1
 
 
@@ -146,3 +146,78 @@ def test_config_is_validated_with_the_key_named():
         config_from_dict({"navigation": {"innovation_monitor": {"min_count": 3}}})
     with pytest.raises(ConfigError, match="navigation.reacquire_floor.heading"):
         config_from_dict({"navigation": {"reacquire_floor": {"heading": -1.0}}})
+
+
+# ----------------------------------------------------------------------------- direction test
+def test_direction_p_value_is_the_arc_law():
+    """n directions inside an arc w (w <= pi): n (w / 2 pi)^(n - 1), whatever the
+    magnitudes and wherever the arc lies (across +-pi too); beyond pi: 1."""
+    ang = np.array([3.1, -3.1, 3.0])                  # across the +-pi cut: arc 0.2 - 2 (pi - 3.1) ...
+    z = np.c_[np.cos(ang), np.sin(ang)] * np.array([[0.3], [2.0], [0.05]])
+    w = (2 * math.pi - 3.1 - 3.1) + 0.1               # from 3.0 to -3.1 (= 3.183)
+    assert direction_p_value(z) == pytest.approx(3 * (w / (2 * math.pi)) ** 2)
+    z4 = np.c_[np.cos([0.0, 0.1, 0.05, 0.2]), np.sin([0.0, 0.1, 0.05, 0.2]), np.ones(4)]   # a third column ignored
+    assert direction_p_value(z4) == pytest.approx(4 * (0.2 / (2 * math.pi)) ** 3)
+    assert direction_p_value(np.c_[np.cos([0.0, 2.0, 4.0]), np.sin([0.0, 2.0, 4.0])]) == 1.0   # arc 4 rad > pi
+    assert direction_p_value(np.array([[1.0, 0.0]])) == 1.0
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 8])
+def test_direction_false_alarm_rate_on_uniform_directions_is_alpha(n):
+    """Independent uniform directions, magnitudes drawn anyhow (0.1-1 m): the
+    p-value is uniform, P(p < alpha) = alpha exactly (for alpha small enough
+    that the arc is below pi): inside the binomial 99.9 % interval."""
+    rng = np.random.default_rng(100 + n)
+    trials = 4000
+    hits = 0
+    for _ in range(trials):
+        a = rng.uniform(-math.pi, math.pi, n)
+        r = rng.uniform(0.1, 1.0, n)
+        hits += direction_p_value(np.c_[r * np.cos(a), r * np.sin(a)]) < ALPHA
+    lo, hi = binom.ppf(0.0005, trials, ALPHA), binom.ppf(0.9995, trials, ALPHA)
+    assert lo <= hits <= hi, (hits, lo, hi)
+
+
+def test_step_is_found_after_the_same_number_of_fixes_at_every_rate():
+    """A 0.3 m step of every fix (1 cm horizontal noise as reported, 2 cm
+    vertical): found by the direction test at the 3rd or 4th rejection in 199
+    of 200 trials, whatever the fix rate (the decision counts innovations; the
+    same innovations at 1 Hz and at 10 Hz give the same verdicts)."""
+    rng = np.random.default_rng(21)
+    step = np.array([0.18, 0.24, 0.0])
+    at = []
+    for _ in range(200):
+        zs = [step + np.array([0.01, 0.01, 0.02]) * rng.standard_normal(3) for _ in range(10)]
+        ks = []
+        for dt in (0.1, 1.0):
+            mon = InnovationMonitor()
+            k_found = None
+            for k, z in enumerate(zs, start=1):
+                v = mon.rejected(dt * k, z, [0.01 ** 2, 0.01 ** 2, 0.02 ** 2])
+                if v is not None and v.consistent:
+                    k_found = k
+                    np.testing.assert_allclose(v.offset[:2], step[:2], atol=0.03)
+                    break
+            ks.append(k_found)
+        assert ks[0] == ks[1]
+        at.append(ks[0])
+    assert all(k is not None for k in at)
+    assert sum(k <= 4 for k in at) >= 199, np.bincount(at)
+
+
+def test_random_burst_at_one_hertz_is_not_taken_either():
+    """The 2 s burst of test_random_burst_is_never_taken_for_an_offset at 1 Hz
+    and 10 Hz alike: 500 bursts of 20 rejections in their own directions, at
+    most 2 consistent verdicts (union bound: 18 direction and 16 F tests of
+    1e-4 each per burst)."""
+    rng = np.random.default_rng(12)
+    for dt in (0.1, 1.0):
+        false = 0
+        for _ in range(500):
+            mon = InnovationMonitor()
+            for k in range(20):
+                a = rng.uniform(0, 2 * math.pi)
+                v = mon.rejected(dt * k, [0.5 * math.cos(a), 0.5 * math.sin(a), 0.02 * rng.standard_normal()],
+                                 [1e-4, 1e-4, 4e-4])
+                false += bool(v is not None and v.consistent)
+        assert false <= 2, (dt, false)
