@@ -409,7 +409,9 @@ def task(args) -> tuple:
             frames, hit = faults.foreign_identifiers(frames, FAULT_FRACTION, rng)
         pr = pipeline_run(run, frames)
         e = pr.errs
-        res = {"horizontal": e.horizontal[e.gnss_mask], "problems": output_problems(pr.out),
+        e0 = pipeline_run(run).errs          # the same run without the faults: their own cost
+        res = {"horizontal": e.horizontal[e.gnss_mask], "horizontal_clean": e0.horizontal[e0.gnss_mask],
+               "along_clean": e0.along[e0.gnss_mask], "problems": output_problems(pr.out),
                "status_share": status_fault_share(pr.out), "n_faults": len(hit),
                "decode_errors": sum(pr.decoder_stats.get("errors", {}).values())
                if isinstance(pr.decoder_stats.get("errors"), dict) else None,
@@ -570,9 +572,18 @@ def figures(by_case: dict[str, list], seeds_of: dict[str, list]) -> list[Check]:
         s = seeds_of[c]
         h = M.error_stats(_pool(R, "horizontal"))
         what = "1 % random IMU payloads" if c == "imu-payload" else "1 % frames with another sensor's identifier"
+        h0 = M.error_stats(_pool(R, "horizontal_clean")) if all("horizontal_clean" in r for r in R) else None
         out += [Check(c, f"{what}: horizontal error p95 with RTK", h.p95 * 100, "<=", 5.0, "cm",
-                      f"mean {h.mean * 100:.3g} cm, max {h.max_abs * 100:.4g} cm"),
-                Check(c, "output signals out of range", float(sum(r["problems"] for r in R)), "<=", 0.0, ""),
+                      f"mean {h.mean * 100:.3g} cm, max {h.max_abs * 100:.4g} cm; per seed "
+                      + " ".join(f"{si}:{np.percentile(r['horizontal'], 95) * 100:.3g}" for si, r in zip(s, R)))]
+        if h0 is not None:
+            a0 = M.error_stats(_pool(R, "along_clean"))
+            out += [Check(c, "the same runs without the faults: horizontal error p95 with RTK", h0.p95 * 100,
+                          "info", None, "cm", f"mean {h0.mean * 100:.3g} cm, max {h0.max_abs * 100:.4g} cm; "
+                          f"along-track mean {a0.mean * 100:.3g} cm; per seed "
+                          + " ".join(f"{si}:{np.percentile(r['horizontal_clean'], 95) * 100:.3g}"
+                                     for si, r in zip(s, R)))]
+        out += [Check(c, "output signals out of range", float(sum(r["problems"] for r in R)), "<=", 0.0, ""),
                 Check(c, "status frames flagging input/IMU faults (share)",
                       100 * float(np.nanmin([r["status_share"] for r in R])), ">", 0.0, "%",
                       "worst seed; faults injected " + " ".join(str(r["n_faults"]) for r in R)

@@ -344,6 +344,10 @@ class InsAiding:
             if v is not None and v.consistent:
                 self._reacquire(v, f, tm, z, H, R, sh, sv)
             return
+        v = self.monitor.passed(tm, z, R)        # a run of rejections: tested with this fix first
+        if v is not None and v.consistent:
+            self._reacquire(v, f, tm, z, H, R, sh, sv)
+            return
         self.record("position", tm, nis, z.size, True, z)
         self._fix_accepted(f, tm, sh, sv)
         # one update with the position rows and, when available, pitch and heading

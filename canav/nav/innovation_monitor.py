@@ -170,7 +170,8 @@ class InnovationMonitor:
 
     `rejected(t, z, r)` after every rejected fix returns the Verdict once the
     window holds 3 rejections (min_count without the direction test; None
-    before); the F test joins from min_count on. `accepted()` after a fix
+    before); the F test joins from min_count on. `passed(t, z, r)` tests a fix
+    the gate let through together with the window. `accepted()` after a fix
     the gate let through, or after the filter acted on a consistent verdict,
     empties the window. Innovations of another dimension than the window's
     (a fix without height among fixes with height) restart it."""
@@ -192,6 +193,17 @@ class InnovationMonitor:
     def shift_time(self, dt: float) -> None:
         """The time references moved by dt (the receive clock was re-based)."""
         self._win = deque((t + dt, z, r) for t, z, r in self._win)
+
+    def passed(self, t: float, z, r) -> Verdict | None:
+        """A fix the gate let through while the window holds rejections (at
+        least 2): the verdict on the window with this innovation in it. A
+        covariance grown between slow fixes lets a shifted fix pass the gate;
+        taken as an ordinary update it would turn the offset into a velocity
+        error and end the run the test needs. The caller reacquires on a
+        consistent verdict and then, as on any taken fix, calls `accepted`."""
+        if len(self._win) < 2:
+            return None
+        return self.rejected(t, z, r)
 
     def rejected(self, t: float, z, r) -> Verdict | None:
         c = self.cfg
