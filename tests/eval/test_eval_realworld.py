@@ -7,7 +7,7 @@ The figures that canav does not reach yet are strict xfails with the figure
 measured on this run in the reason: one that starts to pass fails the suite
 (XPASS, strict) and is then flipped to a plain test. main's navigator before the
 issue-10 work (1195944) failed 25 of these 31 figures (docs/simulation.md has its
-table); the issue-10 navigator fails 8 (below)."""
+table); the issue-10 navigator fails 7 (below)."""
 
 from __future__ import annotations
 
@@ -69,9 +69,10 @@ MEASURED = {
     "LAT": "21.7 ms off a 39 ms latency after 2 min (observable only in turns)",
     "R_GAP": "14.2 m (4 gaps, largest 17.3 m)",
     "R_MEAN": "11.0 cm",
-    "STEP": "6.8 s",
-    "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm)",
-    "F_P95": "9.1 cm (mean 3.5 cm, max 18.3 cm)",
+    "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm); the same run without faults 9.1 cm: the error is the "
+             "fault-free along-track (latency) error, not the faults' (414 of 415 corrupted frames refused)",
+    "F_P95": "9.1 cm (mean 3.5 cm, max 18.3 cm); the same run without faults 9.1 cm: no foreign frame "
+             "decoded as IMU was used, 0 fixes rejected",
 }
 
 
