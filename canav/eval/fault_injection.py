@@ -288,6 +288,8 @@ def evaluate(case: str, name: str = "short", seed: int = 1, imu_rate: float | No
         off = np.nonzero(resid > 0.05)[0]
         f["time to follow the 0.3 m step within 5 cm [s]"] = float(ts[off[-1]] - t_s) if len(off) else 0.0
         f["largest residual 2 s after the step [m]"] = float(np.max(resid[ts >= t_s + 2.0]))
+        w = (ts >= t_s + 5.0) & (ts <= t_s + 20.0)
+        f["largest residual 5-20 s after the step [m]"] = float(np.max(resid[w])) if w.any() else math.nan
         f["shifts accepted"] = r.pipeline.navigator.stats["shifts"]
         rej = [s.t - T0 for s in r.sols if s.flags & NavFlag.GNSS_OUTLIER and s.t - T0 >= t_s]
         f["last GNSS_OUTLIER after the step [s]"] = float(max(rej) - t_s) if rej else 0.0

@@ -27,8 +27,8 @@ def tool():
 
 
 @functools.lru_cache(maxsize=None)
-def figures(case, seed=1, imu_rate=None):
-    return tool().evaluate(case, "short", seed, imu_rate)
+def figures(case, seed=1, imu_rate=None, gnss_rate=None):
+    return tool().evaluate(case, "short", seed, imu_rate, gnss_rate=gnss_rate)
 
 
 @pytest.mark.parametrize("case", ["imu-payload", "id-swap"])
@@ -78,6 +78,30 @@ def test_genuine_step_is_followed_within_2_s(seed):
     assert f["largest residual 2 s after the step [m]"] < 0.05
     assert f["last GNSS_OUTLIER after the step [s]"] <= 1.0        # no good fix rejected > 1 s
     assert f["shifts accepted"] == 1
+
+
+def test_genuine_step_is_followed_within_2_s_at_4_hz():
+    """At 4 Hz the decision counts fixes, not seconds: the direction test takes
+    the step at its 3rd-4th fix (the F test alone needed 5: rejected 1.25 s)."""
+    f = figures("step", 1, gnss_rate=4.0)
+    assert f["time to follow the 0.3 m step within 5 cm [s]"] <= 2.0
+    assert f["last GNSS_OUTLIER after the step [s]"] <= 1.0
+    assert f["shifts accepted"] == 1
+
+
+def test_step_at_1_hz_is_taken_at_its_4th_fix():
+    """At 1 Hz 2 s is out of reach at alpha = 1e-4 (two fixes; derivation,
+    "Detection"), but the step is taken once 4 fixes agree, also when the grown
+    covariance lets one of them through the gate (tested with the window, not
+    a partial update that turned the step into a 0.9 m ramp for 8 s): within
+    5 cm from 5 s to 20 s after the step, no fix rejected after 3 s. The burst
+    at 1 Hz is still not taken."""
+    f = figures("step", 1, gnss_rate=1.0)
+    assert f["largest residual 5-20 s after the step [m]"] < 0.05
+    assert f["last GNSS_OUTLIER after the step [s]"] <= 3.0
+    assert f["shifts accepted"] == 1
+    b = figures("burst", 1, gnss_rate=1.0)
+    assert b["largest control-point move [m]"] < 0.05 and b["shifts accepted"] == 0
 
 
 @pytest.mark.parametrize("case,imu_rate", [("silence", None), ("silence", 100.0), ("bus-silence", None)])
