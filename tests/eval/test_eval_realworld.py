@@ -7,7 +7,7 @@ The figures that canav does not reach yet are strict xfails with the figure
 measured on this run in the reason: one that starts to pass fails the suite
 (XPASS, strict) and is then flipped to a plain test. main's navigator before the
 issue-10 work (1195944) failed 25 of these 31 figures (docs/simulation.md has its
-table); the issue-10 navigator fails 8 (below)."""
+table); the issue-10 navigator fails 7 (below)."""
 
 from __future__ import annotations
 
@@ -74,8 +74,8 @@ MEASURED = {
     "BURST": ("8.8 cm: the INS coasting through the 2 s burst (every outlier rejected); a filter that "
               "knows the latency (latency: offset with the true floor) moves 9.4 cm too; 4.5 cm before "
               "the consider update's conditioned gain (the Schmidt gain's loose along-track)"),
-    "STEP": "6.8 s",
-    "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm)",
+    "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm); the same run without faults 9.1 cm: the error is the "
+             "fault-free along-track (latency) error, not the faults' (414 of 415 corrupted frames refused)",
 }
 
 
