@@ -28,6 +28,7 @@ import numpy as np
 from canav.nav import attitude, measurements as M
 from canav.nav.adaptive_noise import InnovationScaler
 from canav.nav.gating import fix_agrees, reacquire_covariance
+from canav.nav.input_rotation import vehicle_attitude_map
 from canav.nav.innovation_monitor import InnovationMonitor
 from canav.nav.solution import NavFlag
 from canav.nav.lever_arm import cross3
@@ -140,12 +141,19 @@ class InsAiding:
             L = self.layout
             _, p, y = self.ins.euler()
             J = M.euler_jacobian(p, y)
-            pa = P[L.att, L.att]
+            if L.mount is None:
+                pa, pos_att = P[L.att, L.att].copy(), P[L.pos, L.att].copy()
+            else:
+                # the vehicle's attitude error psi = A e: the INS body's and the mount
+                # residual's (canav.nav.input_rotation.vehicle_attitude_map)
+                A = vehicle_attitude_map(self.ins.dcm(), L.att, L.mount, P.shape[0])
+                PA = P @ A.T
+                pa, pos_att = A @ PA, PA[L.pos]
             self._cache = dict(
                 pos_cov=P[L.pos, L.pos].copy(),
-                pos_att=P[L.pos, L.att].copy(),
+                pos_att=pos_att,
                 vel_std=np.sqrt(np.maximum(P.diagonal()[L.vel], 0.0)),
-                att_cov=pa.copy(),
+                att_cov=pa,
                 euler_std=np.sqrt(np.maximum((J @ pa @ J.T).diagonal(), 0.0)),
                 gyro_bias=np.array(self.corrections.total_gyro_bias),
                 accel_bias=np.array(self.corrections.accel_bias),

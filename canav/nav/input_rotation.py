@@ -75,3 +75,27 @@ class InputRotation:
         """(roll, pitch, yaw) [rad] of the estimated rotation on top of the configured one."""
         r = attitude.dcm_to_euler(self.dcm @ self.configured.T)
         return (attitude.wrap_pi(r[X]), attitude.wrap_pi(r[Y]), attitude.wrap_pi(r[Z]))
+
+
+def vehicle_attitude_map(C_bn: np.ndarray, att: slice, mount: slice | None, n: int) -> np.ndarray:
+    """A (3 x n): the error of the vehicle's attitude from the INS error state,
+    psi = A e (nav-frame rotation vector, the attitude-error convention).
+
+    Without a mount block psi = phi. With it, the INS body b is rotated from the
+    vehicle v by the residual mu, x^b = (I - [mu x]) x^v, so
+    C_v^n = C_b^n (I - [mu x]) and psi = phi - C_b^n (0, mu_pitch, mu_yaw)
+    (docs/derivations/smoother.md, section 4; noise-latency-mount.md, "Mount
+    residual"). The solution's attitude is the INS body's, whose mount estimate is
+    zero after every feedback, so its covariance is A P A^T.
+
+    Parameters
+    ----------
+    C_bn : (3, 3) body-to-NED direction cosine matrix of the solution.
+    att, mount : the attitude and mount blocks of the state (mount None when off).
+    n : the state's size.
+    """
+    A = np.zeros((3, n))
+    A[:, att] = np.eye(3)
+    if mount is not None:
+        A[:, mount] = -np.asarray(C_bn)[:, 1:3]
+    return A

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from canav.nav import attitude, earth
+from canav.nav.input_rotation import vehicle_attitude_map
 from canav.nav.measurements import euler_jacobian
 from canav.nav.solution import NavFlag, NavSolution
 from canav.post.recorder import FilterRecorder
@@ -132,22 +133,6 @@ def smooth_solutions(sols: list, rec: FilterRecorder, layout) -> SmoothedTrack:
     return SmoothedTrack(out, smoothed, err, sigma, blocks, steps, N, int(np.sum(~link[1:])), gb_sigma)
 
 
-def vehicle_attitude_map(C_bn: np.ndarray, b: dict, n: int) -> np.ndarray:
-    """A (3 x n): the error of the solution's (vehicle) attitude from the error state,
-    psi = A e (nav-frame rotation vector, the attitude-error convention).
-
-    Without a mount block psi = phi. With it, the INS body b is rotated from the
-    vehicle v by the residual mu (x^b = (I - [mu x]) x^v), so C_v^n = C_b^n (I - [mu x])
-    and psi = phi - C_b^n (0, mu_pitch, mu_yaw) (docs/derivations/smoother.md,
-    section 4, and noise-latency-mount.md, "Mount residual")."""
-    A = np.zeros((3, n))
-    att = b["att"]
-    A[:, att] = np.eye(3)
-    if "mount" in b:
-        A[:, b["mount"]] = -C_bn[:, 1:3]
-    return A
-
-
 def _corrected(s: NavSolution, e: np.ndarray, P: np.ndarray, b: dict) -> NavSolution:
     vel, pos = b["vel"], b["pos"]
     dv, dr = e[vel], e[pos]
@@ -158,7 +143,7 @@ def _corrected(s: NavSolution, e: np.ndarray, P: np.ndarray, b: dict) -> NavSolu
     # the forward solution's attitude is the INS body's, whose mount estimate is zero
     # after every feedback: the vehicle's error psi = A e (mount residual included)
     C_bn = attitude.euler_to_dcm(s.roll, s.pitch, s.yaw)
-    A = vehicle_attitude_map(C_bn, b, e.shape[0])
+    A = vehicle_attitude_map(C_bn, b["att"], b.get("mount"), e.shape[0])
     psi = A @ e
     # C_v^n(true) = (I + [psi x]) C_v^n(computed), as Strapdown.correct
     q = attitude.euler_to_quat(s.roll, s.pitch, s.yaw)
