@@ -61,8 +61,9 @@ class MeasuredImuNoise:
     def due(self, t: float) -> bool:
         return t >= self._next_t
 
-    def apply(self, t: float, kf) -> None:
-        """Set the filter's white-noise densities from the measurements (when changed)."""
+    def apply(self, t: float, kf, detector=None) -> None:
+        """Set the filter's white-noise densities from the measurements (when changed),
+        and the stationary detector's thresholds from the std at rest (StationaryDetector.follow_noise)."""
         c = self.cfg
         self._next_t = t + self.interval
         if self.meter is None or kf is None:
@@ -70,6 +71,8 @@ class MeasuredImuNoise:
         r = self.meter.result()
         if r is None:
             return
+        if detector is not None:
+            detector.follow_noise(r.gyro_std, r.accel_std, r.gyro_filter_density, r.accel_filter_density)
         g = float(np.max(r.gyro_filter_density))
         a = float(np.max(r.accel_filter_density))
         ratio = self.vibration.ratio()

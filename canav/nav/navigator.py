@@ -314,7 +314,7 @@ class Navigator(NavDiagnostics):
         # ---- mechanisation
         self.ins.step(w, f, dt)
         if self.noise.due(t):
-            self.noise.apply(t, self.kf)
+            self.noise.apply(t, self.kf, self.detector)
         corr.decay_markov(dt, c.imu.gyro_markov_tau)
         self.history.append(t, self.ins.snapshot())
         # stationary detection only at low speed (it is costly and meaningless when moving)

@@ -44,7 +44,29 @@ class StationaryDetector:
     std <= gyro_std_max and |mean w| <= gyro_mag_max, and no recent external
     speed hint exceeds its threshold (speed_hint). Bad samples (NaN, error flags) and time
     gaps restart the window.
+
+    The two std thresholds are floors: once the IMU's own noise at rest is known
+    (measured while GNSS says the vehicle stands, engine running:
+    canav.nav.measured_noise), `follow_noise` raises them to `noise_factor` times
+    the measured per-sample std per sensor (the largest axis), so that an idling,
+    vibrating IMU is still found at rest; the vibration grows with the engine's
+    load, so driving still exceeds them (docs/derivations/noise-latency-mount.md,
+    "Stationary detector on a vibrating IMU").
+
+    While at rest the window's mean must also stay where it was when the rest began,
+    per axis within max(drift_*, drift_sigmas sqrt(2) sigma_mean), sigma_mean the
+    noise of a window mean (the measured low-frequency density / sqrt(window) once
+    follow_noise has it, else std_max / sqrt(n), the most a window at rest may have;
+    sqrt(2): the reference is such a mean too):
+    a smooth pull-away changes the mean specific force long before it changes the
+    window's std or the magnitude of its mean (1.5 m/s^2 forward changes |f| by
+    0.11 m/s^2 only), which matters most once the std thresholds follow a vibration.
     """
+
+    noise_factor = 1.5          # threshold / measured std at rest (the window's std fluctuates by ~10 %)
+    drift_accel = 0.05          # m/s^2, least allowed change of the window's mean specific force at rest
+    drift_gyro = math.radians(0.1)   # rad/s, the same for the mean rate
+    drift_sigmas = 4.0
 
     def __init__(self, cfg=None):
         if cfg is None:
@@ -56,7 +78,28 @@ class StationaryDetector:
         self._t_last: float | None = None
         self._hint: tuple[float, float] | None = None
         self.stationary = False
+        self.gyro_std_max = float(cfg.gyro_std_max)     # thresholds in use (>= cfg's, follow_noise)
+        self.accel_std_max = float(cfg.accel_std_max)
+        self._rest_mean: list | None = None              # the window's mean when the rest began
+        self._mean_density: tuple | None = None          # (gyro, accel) low-frequency density at rest
         self._clear_sums()
+
+    def follow_noise(self, gyro_std, accel_std, gyro_density=None, accel_density=None) -> None:
+        """Thresholds from the per-axis std measured at rest (vibration included):
+        noise_factor x the largest axis, never below the configured values; the
+        densities [unit/sqrt(Hz)] of the part that does not average out (block means,
+        canav.nav.noise_estimate) give the noise of the window's mean. Non-finite
+        input leaves them unchanged."""
+        g = max((float(x) for x in gyro_std), default=math.nan)
+        a = max((float(x) for x in accel_std), default=math.nan)
+        if math.isfinite(g) and math.isfinite(a):
+            self.gyro_std_max = max(float(self.cfg.gyro_std_max), self.noise_factor * g)
+            self.accel_std_max = max(float(self.cfg.accel_std_max), self.noise_factor * a)
+        if gyro_density is not None and accel_density is not None:
+            gd = max(float(x) for x in gyro_density)
+            ad = max(float(x) for x in accel_density)
+            if math.isfinite(gd) and math.isfinite(ad):
+                self._mean_density = (gd, ad)
 
     def _clear_sums(self) -> None:
         # running sums of (x - k) and (x - k)^2 per component about a reference k
@@ -85,6 +128,7 @@ class StationaryDetector:
         self._clear_sums()
         self._t_last = None
         self.stationary = False
+        self._rest_mean = None
 
     def set_gravity(self, g: float) -> None:
         self.cfg.gravity = float(g)
@@ -96,6 +140,8 @@ class StationaryDetector:
         if not (math.isfinite(sp) and math.isfinite(sd)):
             return
         self._hint = (float(t), sp, max(self.cfg.speed_hint_max, self.cfg.speed_hint_nsigma * sd))
+        if sp <= self._hint[2] and not self.stationary:
+            self._rest_mean = None        # at rest by the external speed: the next window's mean is the reference
 
     @property
     def window_samples(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
@@ -146,17 +192,44 @@ class StationaryDetector:
             return False
         if self._hint is not None and t - self._hint[0] <= cfg.speed_hint_timeout \
                 and self._hint[1] > self._hint[2]:
+            self._rest_mean = None
             return False
         # population (ddof 0) std and mean of each component over the window
         s1, s2, k = self._s1, self._s2, self._k
         std = [math.sqrt(max((s2[i] - s1[i] * s1[i] / n) / n, 0.0)) for i in range(6)]
         mean = [k[i] + s1[i] / n for i in range(6)]
-        if max(std[3], std[4], std[5]) > cfg.accel_std_max:
+        if not self._window_at_rest(std, mean):
+            self._rest_mean = None        # moving by the window's own statistics: a new rest starts afresh
+            return False
+        ref = self._rest_mean
+        if ref is None:
+            self._rest_mean = mean
+            return True
+        # the mean has moved since the rest began: motion. The reference is kept, so the
+        # detector does not re-enter rest on the moving mean; it is dropped by a reset
+        # (the navigator's speed rising above zupt_max_speed), by the window's statistics
+        # saying motion, or by a speed hint saying rest (speed_hint)
+        k = self.drift_sigmas * math.sqrt(2.0)
+        md = self._mean_density
+        span = max(t - self._buf[0][0], 1e-6)
+        for i in range(6):
+            if md is None:      # the most noise a window at rest may have (it passed the std test)
+                sm = (self.gyro_std_max if i < 3 else self.accel_std_max) / math.sqrt(n)
+            else:
+                sm = md[0 if i < 3 else 1] / math.sqrt(span)
+            tol = max(self.drift_gyro if i < 3 else self.drift_accel, k * sm)
+            if abs(mean[i] - ref[i]) > tol:
+                return False
+        return True
+
+    def _window_at_rest(self, std, mean) -> bool:
+        cfg = self.cfg
+        if max(std[3], std[4], std[5]) > self.accel_std_max:
             return False
         if abs(math.sqrt(mean[3] * mean[3] + mean[4] * mean[4] + mean[5] * mean[5]) - cfg.gravity) \
                 > cfg.accel_mag_tol:
             return False
-        if max(std[0], std[1], std[2]) > cfg.gyro_std_max:
+        if max(std[0], std[1], std[2]) > self.gyro_std_max:
             return False
         if math.sqrt(mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]) > cfg.gyro_mag_max:
             return False
