@@ -14,7 +14,7 @@ white noise of density
     N_lf^2 = N_white^2 + S_vib(f -> 0) / 2        (canav's one-sided convention N = sigma sqrt(dt))
 
 per axis, measured here from the world's own vibration model at working engine
-load (`low_frequency_density`: Welch periodogram of a long simulated record at
+load (`world_noise`: Welch periodogram of a long simulated record at
 constant speed, the mean over `band`). This is the density that integrates into
 attitude and velocity: no filter can tell it from motion.
 
