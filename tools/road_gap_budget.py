@@ -30,14 +30,15 @@ def main(argv=None) -> int:
     ap.add_argument("--step", type=int, default=100)
     ap.add_argument("--set", action="append", default=[], help="navigation.KEY=VALUE (python literal)")
     a = ap.parse_args(argv)
+    import ast
+    import dataclasses
+
     from canav.demo import sensor_frames
     from canav.eval.realworld import _scenario, operator_config
     from canav.nav import earth
     from canav.service.pipeline import Pipeline
     from canav.service.replay import run_frames
     from canav.sim.scenario import simulate
-    import ast
-    import dataclasses
 
     sc = _scenario("road", a.seed, a.short)
     if a.world:
@@ -108,7 +109,6 @@ def main(argv=None) -> int:
         v = tr.speed[i0:i1 + 1]
         tt = t[i0:i1 + 1]
         lat_pred = float(np.trapezoid(v * hs, tt))
-        dvx_err = [ (rec[i][0].speed if hasattr(rec[i][0], "speed") else math.nan) for i in (i0, i1)]
         summary.append(math.hypot(dn[0], dn[1]))
         print(f"gap {t0:.0f}+{d:.0f}s: |e|end {math.hypot(dn[0], dn[1]):.2f} m along {along:+.2f} lateral {lat:+.2f}"
               f" | lateral from v*dpsi {lat_pred:+.2f}")

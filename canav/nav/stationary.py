@@ -209,7 +209,7 @@ class StationaryDetector:
         # detector does not re-enter rest on the moving mean; it is dropped by a reset
         # (the navigator's speed rising above zupt_max_speed), by the window's statistics
         # saying motion, or by a speed hint saying rest (speed_hint)
-        k = self.drift_sigmas * math.sqrt(2.0)
+        ks = self.drift_sigmas * math.sqrt(2.0)
         md = self._mean_density
         span = max(t - self._buf[0][0], 1e-6)
         for i in range(6):
@@ -217,7 +217,7 @@ class StationaryDetector:
                 sm = (self.gyro_std_max if i < 3 else self.accel_std_max) / math.sqrt(n)
             else:
                 sm = md[0 if i < 3 else 1] / math.sqrt(span)
-            tol = max(self.drift_gyro if i < 3 else self.drift_accel, k * sm)
+            tol = max(self.drift_gyro if i < 3 else self.drift_accel, ks * sm)
             if abs(mean[i] - ref[i]) > tol:
                 return False
         return True
@@ -231,6 +231,4 @@ class StationaryDetector:
             return False
         if max(std[0], std[1], std[2]) > self.gyro_std_max:
             return False
-        if math.sqrt(mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]) > cfg.gyro_mag_max:
-            return False
-        return True
+        return math.sqrt(mean[0] * mean[0] + mean[1] * mean[1] + mean[2] * mean[2]) <= cfg.gyro_mag_max
