@@ -5,7 +5,7 @@ While the GNSS speed says the vehicle stands, StationaryNoiseMeter measures the
 IMU's per-axis noise, vibration included; VibrationLevel compares the
 high-frequency level in motion with the one at rest. Every `interval` s the
 white-noise densities of the INS filter's process noise become the larger of
-the measured filter density (block means over 0.1 and 0.5 s: vibration far
+the measured filter density (block means over 0.5 and 1 s: vibration far
 above the filter's bandwidth averages out, aliased near-DC vibration counts),
 scaled by the square root of the vibration ratio, and the configured imu.*
 value (a floor), per sensor the largest axis (the filter's model is

@@ -14,9 +14,13 @@ angle (2 deg/s RMS at 27 Hz is a 0.02 deg wobble), not to a random walk. What th
 error-state filter's G Q G^T must carry is the density of the noise that does
 integrate: the variance of block means over T, times T (for white noise the
 same N at every T; a tone above 1/T averages out; an engine harmonic aliased to
-near 0 Hz does not, and is counted). `StationaryNoise.density` takes the largest
-over T = 0.1 s and 0.5 s (the covariance interval and the measurement spacing);
-the per-sample std (vibration included) is reported beside it.
+near 0 Hz does not, and is counted). `StationaryNoiseMeter` takes the largest
+over T = 0.5 s and 1 s (the noise below ~1 Hz, which the filter integrates as a
+random walk; 0.1 s blocks also count tones of 1-5 Hz, which integrate to a bounded
+wobble, and overstated the low-frequency density of the simulated idling engine by
+10-40 %), or T = 0.1 s on a stand too short for twenty 0.5 s blocks; the per-sample
+std (vibration included) is reported beside it. `block_density` itself defaults to
+0.1 and 0.5 s (`canav calibrate`'s figure).
 """
 
 from __future__ import annotations
@@ -181,10 +185,22 @@ class StationaryNoiseMeter:
         if len(self._cur) < self.min_samples:
             return
         arr = np.array([(c[0], *c[1], *c[2]) for c in self._cur])
-        bg = block_density(arr[:, 0], arr[:, 1:4])
-        ba = block_density(arr[:, 0], arr[:, 4:7])
+        bg, ba = self._block_pair(arr)
         if bg is not None and ba is not None:
             self._blocks.append((len(self._cur), bg, ba))
+
+    BLOCKS = (0.5, 1.0)          # s: the noise below ~1 Hz, what the filter integrates as a random walk
+    SHORT_BLOCKS = (0.1,)        # a stand too short for them (< 10 s)
+
+    @classmethod
+    def _block_pair(cls, arr):
+        """(gyro, accel) block densities of a stretch (n, 7: t, gyro, accel)."""
+        for blocks in (cls.BLOCKS, cls.SHORT_BLOCKS):
+            bg = block_density(arr[:, 0], arr[:, 1:4], blocks)
+            ba = block_density(arr[:, 0], arr[:, 4:7], blocks)
+            if bg is not None and ba is not None:
+                return bg, ba
+        return None, None
 
     def add(self, t: float, gyro, accel) -> None:
         """One IMU sample (finite values only; the caller skips flagged ones)."""
@@ -217,8 +233,7 @@ class StationaryNoiseMeter:
         blocks = list(self._blocks)
         if len(self._cur) >= self.min_samples:
             arr = np.array([(c[0], *c[1], *c[2]) for c in self._cur])
-            bg = block_density(arr[:, 0], arr[:, 1:4])
-            ba = block_density(arr[:, 0], arr[:, 4:7])
+            bg, ba = self._block_pair(arr)
             if bg is not None and ba is not None:
                 blocks.append((len(arr), bg, ba))
         bgd = bad = None

@@ -64,12 +64,12 @@ FIGURES = [
 
 # the figures of this run not reached yet (canav evaluate-real --short --seeds 1, defaults)
 MEASURED = {
-    "HEAD_STD": "0.300 deg (the aliased vibration integrates as white gyro noise: the ideal observer's "
+    "HEAD_STD": "0.298 deg (the aliased vibration integrates as white gyro noise: the ideal observer's "
                 "lower bound with the world's low-frequency gyro density is 0.149 deg on seed 1, 0.17-0.19 on "
                 "seeds 2-3, python -m canav.eval.world_bound)",
     "ALONG": "-3.7 cm",
     "LAT": "21.7 ms off a 39 ms latency after 2 min (observable only in turns)",
-    "R_GAP": "10.0 m (4 gaps, largest 17.7 m; the ideal observer's lower bound with the world's aliased "
+    "R_GAP": "7.8 m (4 gaps, largest 14.2 m; the ideal observer's lower bound with the world's aliased "
              "vibration is 2.8 m on seed 1, 3.8-4.0 m on seeds 2-3, python -m canav.eval.world_bound)",
     "R_MEAN": "11.0 cm",
     "STEP": "6.8 s",
