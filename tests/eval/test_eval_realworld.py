@@ -68,13 +68,13 @@ MEASURED = {
                 "lower bound with the world's low-frequency gyro density is 0.149 deg on seed 1, 0.17-0.19 on "
                 "seeds 2-3, python -m canav.eval.world_bound)",
     "ALONG": "-3.7 cm",
-    "LAT": "21.7 ms off a 39 ms latency after 2 min (observable only in turns)",
+    "LAT": "21.4 ms off a 39 ms latency after 2 min (observable only in turns)",
     "R_GAP": "7.8 m (4 gaps, largest 14.2 m; the ideal observer's lower bound with the world's aliased "
              "vibration is 2.8 m on seed 1, 3.8-4.0 m on seeds 2-3, python -m canav.eval.world_bound)",
-    "R_MEAN": "11.0 cm",
-    "STEP": "6.8 s",
-    "P_P95": "7.9 cm (mean 4.3 cm, max 13.8 cm)",
-    "F_P95": "9.1 cm (mean 3.5 cm, max 18.3 cm)",
+    "R_MEAN": "10.8 cm",
+    "STEP": "6.7 s",
+    "P_P95": "7.9 cm (mean 4.3 cm, max 13.6 cm)",
+    "F_P95": "8.6 cm (mean 3.3 cm, max 15.1 cm)",
 }
 
 
