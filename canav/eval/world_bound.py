@@ -27,7 +27,12 @@ navigator has, so its figures are LOWER bounds) gives
   those sigmas (Monte Carlo): the expected median over gaps of the end-of-gap
   error, which the largest error in a gap is at least;
 * tractor: the steady-state heading sigma with GNSS at the seed's rate and the
-  pass speed (heading channel at the outage start).
+  pass speed (heading channel at the outage start);
+* tractor burst: 2 s of rejected fixes are, for a filter that rejects them, a
+  2 s gap: the ideal observer's along/cross-track sigma at its end and the
+  median |e| (the control point's move against the same run without the burst is
+  at least that, in the median). An estimator that used the outliers' ring
+  geometry (0.5 m from the truth in a random direction) is outside this bound.
 Derivation: docs/derivations/noise-latency-mount.md, "What the vibration allows".
 """
 
@@ -123,6 +128,27 @@ def road_bound(seed: int, speed: float = ROAD_SPEED, gap: float = GAP, gnss_rate
     return {"noise": wn, "along": a, "cross": c, "median": median_norm(a, c)}
 
 
+def burst_bound(seed: int, speed: float = TRACTOR_SPEED, length: float = 2.0) -> dict:
+    """The tractor coasting through `length` s of rejected fixes (issue 10's burst:
+    every 0.5 m outlier rejected, so for a filter that rejects them the burst is a
+    GNSS gap): the ideal observer's 1-sigma along- and cross-track error at its end
+    and the median |e| (a lower bound of the control point's move against the same
+    run without the burst)."""
+    from canav.eval.outage_bound import outage_bound
+    from canav.sim.sensors import GnssConfig, ImuConfig
+    from canav.sim.world import draw_world
+    w = draw_world(seed, "field")
+    wn = world_noise(seed, "field", speed)
+    gnss = dataclasses.replace(GnssConfig(), rate=w.gnss_rate, white_std=w.gnss_white_std)
+    pitch = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[1]),
+                                accel_noise_density=float(max(wn.accel[0], wn.accel[2])))
+    yaw = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[2]),
+                              accel_noise_density=float(wn.accel[1]))
+    a = outage_bound((length,), speed, None, 600.0, 0.001, pitch, gnss).along_track[length]
+    c = outage_bound((length,), speed, None, 600.0, 0.001, yaw, gnss).cross_track[length]
+    return {"noise": wn, "along": a, "cross": c, "median": median_norm(a, c), "gnss_rate": w.gnss_rate}
+
+
 def tractor_bound(seed: int, speed: float = TRACTOR_SPEED) -> dict:
     from canav.eval.outage_bound import outage_bound
     from canav.sim.sensors import GnssConfig, ImuConfig
@@ -159,6 +185,10 @@ def main(argv=None) -> int:
         print(f"tractor seed {s} at {wn.speed:g} m/s, GNSS {t['gnss_rate']:g} Hz: gyro z "
               f"{wn.gyro[2] / DEG:.3f} deg/s/sqrt(Hz): heading std >= {t['heading'] / DEG:.3f} deg   "
               f"(target <= 0.15 deg)")
+        b = burst_bound(s)
+        print(f"tractor seed {s}, 2 s of rejected fixes (the burst): 1 sigma along-track {100 * b['along']:.2f} cm, "
+              f"cross-track {100 * b['cross']:.2f} cm; median |e| at its end {100 * b['median']:.2f} cm   "
+              f"(target: the control point moves < 5 cm)")
     return 0
 
 

@@ -60,3 +60,15 @@ def test_heading_bound_matches_the_continuous_riccati_solution():
 def test_median_norm_of_a_circular_gaussian():
     # |e| of a circular 2-D Gaussian is Rayleigh: median sigma sqrt(2 ln 2)
     assert math.isclose(wb.median_norm(1.5, 1.5), 1.5 * math.sqrt(2 * math.log(2)), rel_tol=0.01)
+
+
+def test_burst_bound_lies_between_the_accelerometer_walk_and_the_road_gap():
+    """2 s of coasting: along-track (no odometer, nothing holds the speed) at least
+    what the accelerometer's own noise integrates to from a perfectly known start
+    (sigma = N t^1.5 / sqrt(3)); cross-track the exact NHC holds the lateral
+    velocity, so only less than the same world's 15 s gap."""
+    b = wb.burst_bound(1)
+    n_along = float(max(b["noise"].accel[0], b["noise"].accel[2]))
+    assert b["along"] >= n_along * 2.0 ** 1.5 / math.sqrt(3.0)
+    longer = wb.burst_bound(1, length=15.0)
+    assert longer["along"] > b["along"] and longer["cross"] > b["cross"]
