@@ -53,7 +53,8 @@ class StationaryDetector:
     load, so driving still exceeds them (docs/derivations/noise-latency-mount.md,
     "Stationary detector on a vibrating IMU").
 
-    While at rest the window's mean must also stay where it was when the rest began,
+    While at rest the window's mean must also stay where it was one window after the
+    rest began (the first window still holds the stop itself),
     per axis within max(drift_*, drift_sigmas sqrt(2) sigma_mean), sigma_mean the
     noise of a window mean (the measured low-frequency density / sqrt(window) once
     follow_noise has it, else std_max / sqrt(n), the most a window at rest may have;
@@ -81,6 +82,7 @@ class StationaryDetector:
         self.gyro_std_max = float(cfg.gyro_std_max)     # thresholds in use (>= cfg's, follow_noise)
         self.accel_std_max = float(cfg.accel_std_max)
         self._rest_mean: list | None = None              # the window's mean when the rest began
+        self._rest_t0 = -math.inf                        # when the rest began (the reference settles for a window)
         self._mean_density: tuple | None = None          # (gyro, accel) low-frequency density at rest
         self._clear_sums()
 
@@ -202,7 +204,12 @@ class StationaryDetector:
             self._rest_mean = None        # moving by the window's own statistics: a new rest starts afresh
             return False
         ref = self._rest_mean
-        if ref is None:
+        if ref is None or t - self._rest_t0 < cfg.window:
+            # the reference settles over the rest's first window: that window still holds
+            # the samples of the stop itself (the end of the braking), whose mean is not
+            # the one at rest
+            if ref is None:
+                self._rest_t0 = t
             self._rest_mean = mean
             return True
         # the mean has moved since the rest began: motion. The reference is kept, so the
