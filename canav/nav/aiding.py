@@ -485,8 +485,10 @@ class InsAiding:
             if coasting or t >= self.nhc_next_t - 1e-6:
                 self.nhc_next_t = t + c.nhc_interval
                 if float(np.linalg.norm(wmean)) <= c.nhc_max_rate:
+                    slip = c.nhc_slip_gain * M.correlated_as_white(
+                        c.nhc_slip_tau, c.cov_interval if coasting else c.nhc_interval)
                     z, H, R = M.nonholonomic(self.layout, ins.dcm(), ins.vel, wmean, np.array(ins.earth_rate()),
-                                             self.imu_to_control_b, c.nhc_sigma_lat, c.nhc_sigma_vert)
+                                             self.imu_to_control_b, c.nhc_sigma_lat, c.nhc_sigma_vert, slip)
                     res = self.update("nhc", t, z, H, R, c.gate_nhc)
                     self.stats["nhc_used" if res.accepted else "nhc_rejected"] += 1
 

@@ -203,6 +203,12 @@ class NavConfig:
     # --- measurement noise ---
     nhc_sigma_lat: float = 0.03     # m/s, lateral velocity of the rear axle
     nhc_sigma_vert: float = 0.03    # m/s, vertical velocity of the rear axle
+    # rear-axle sideslip in turns (docs/derivations/ins-filter.md (c)): slip angle per lateral
+    # acceleration, 1 sigma (tyre cornering stiffness: radial car tyres ~0.2/deg of load, so
+    # 1 / (g 0.2) = 0.5 deg per m/s^2; bias-ply farm tyres softer), and the time over which the
+    # slip stays the same (a turn), against which the NHC updates are not independent
+    nhc_slip_gain: float = 0.5 * _DEG  # rad per m/s^2
+    nhc_slip_tau: float = 3.0          # s
     nhc_interval: float = 0.2       # s between NHC pseudo-measurements with GNSS (coasting: every cov step)
     nhc_max_rate: float = 60 * _DEG  # rad/s, no NHC while rotating faster (skidding)
     heading_sigma_floor: float = 0.3 * _DEG   # rad, floor of the 12-state heading sigma
@@ -261,6 +267,8 @@ class NavConfig:
             raise ValueError("adaptive_max_scale must be >= 1 and adaptive_window > 0")
         if self.cov_interval <= 0 or self.max_imu_dt <= 0 or self.coast_limit <= 0:
             raise ValueError("cov_interval, max_imu_dt and coast_limit must be positive")
+        if not (self.nhc_slip_gain >= 0 and self.nhc_slip_tau >= 0):
+            raise ValueError("nhc_slip_gain and nhc_slip_tau must be >= 0")
 
     @classmethod
     def from_control_point_levers(cls, imu_lever, antenna_lever, **kw) -> "NavConfig":

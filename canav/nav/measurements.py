@@ -214,8 +214,15 @@ def body_velocity_rows(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b:
     return H
 
 
+def correlated_as_white(tau: float, dt: float) -> float:
+    """Sigma factor for an error correlated over `tau` applied as white noise
+    every `dt`: the ~tau/dt updates it enters are not independent, so each
+    gets the variance of their mean, sigma^2 tau/dt (at least sigma^2)."""
+    return math.sqrt(max(1.0, tau / dt)) if dt > 0 else 1.0
+
+
 def nonholonomic(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b: np.ndarray, w_ie_n: np.ndarray,
-                 imu_to_control_b: np.ndarray, sigma_lat: float, sigma_vert: float):
+                 imu_to_control_b: np.ndarray, sigma_lat: float, sigma_vert: float, slip_gain: float = 0.0):
     """Non-holonomic constraint: the control point (rear axle on the ground)
     moves along body x, its lateral and vertical body velocities are zero.
 
@@ -223,6 +230,11 @@ def nonholonomic(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b: np.nd
     ----------
     w_b : corrected body rate w_ib^b [rad/s] (mean over the covariance interval).
     w_ie_n : Earth rate, NED [rad/s].
+    slip_gain : rear-axle sideslip angle per lateral acceleration [rad/(m/s^2)]
+        (1 sigma). A tyre's slip angle grows with its lateral force, so in a
+        turn the axle moves sideways at v_y = v_x beta with |beta| ~ slip_gain
+        |a_lat|, a_lat = w_z v_x: the lateral variance is
+        sigma_lat^2 + (slip_gain v_x^2 w_z)^2 (docs/derivations/ins-filter.md (c)).
 
     Returns
     -------
@@ -233,7 +245,8 @@ def nonholonomic(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b: np.nd
     H = body_velocity_rows(L, c_bn, v_ned, w_b, imu_to_control_b)[_LATERAL]
     if L.mount is not None:
         H[:, L.mount] = mount_velocity_columns(vb)[_LATERAL]
-    return vb[_LATERAL], H, np.array([sigma_lat ** 2, sigma_vert ** 2])
+    slip = slip_gain * vb[X] * vb[X] * w_eb[Z]           # v_x * beta, beta = slip_gain * a_lat
+    return vb[_LATERAL], H, np.array([sigma_lat ** 2 + slip * slip, sigma_vert ** 2])
 
 
 def wheel_speed(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b: np.ndarray, w_ie_n: np.ndarray,

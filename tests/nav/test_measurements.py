@@ -146,6 +146,44 @@ def test_nonholonomic_rows(euler):
 
 
 @pytest.mark.parametrize("euler", ATTITUDES)
+def test_nonholonomic_lateral_variance_grows_with_the_lateral_acceleration(euler):
+    """Slip angle beta = k a_lat, a_lat = w_z v_x: the lateral variance is
+    sigma^2 + (v_x k a_lat)^2 (the axle's lateral velocity v_x beta), the
+    vertical one and z, H are those without slip."""
+    tr = Truth(euler)
+    w_ie = earth.earth_rate_ned(LAT)
+    k = math.radians(0.5)
+    z0, H0, R0 = M.nonholonomic(L, tr.c, tr.v, tr.w, w_ie, IMU_TO_CONTROL, 0.1, 0.05)
+    z, H, R = M.nonholonomic(L, tr.c, tr.v, tr.w, w_ie, IMU_TO_CONTROL, 0.1, 0.05, k)
+    np.testing.assert_array_equal(z, z0)
+    np.testing.assert_array_equal(H, H0)
+    w_eb = tr.w - tr.c.T @ w_ie
+    v_x = float((tr.c.T @ tr.v + np.cross(w_eb, IMU_TO_CONTROL))[X])
+    a_lat = w_eb[Z] * v_x
+    np.testing.assert_allclose(R, [0.1 ** 2 + (v_x * k * a_lat) ** 2, 0.05 ** 2], rtol=1e-12)
+    assert R[0] > R0[0] + 1e-6
+    # no turn, no slip: the straight-line sigma
+    tr.w = np.array([0.02, -0.01, 0.0]) + tr.c.T @ w_ie
+    np.testing.assert_allclose(M.nonholonomic(L, tr.c, tr.v, tr.w, w_ie, IMU_TO_CONTROL, 0.1, 0.05, k)[2],
+                               [0.1 ** 2, 0.05 ** 2], rtol=1e-12)
+
+
+def test_correlated_error_applied_as_white_keeps_the_variance_honest():
+    """A constant error (sigma s, lasting tau) entering n = tau/dt scalar
+    updates of one state: with R = (s f)^2 the filter's variance after them is
+    s^2, the true error variance of their mean (analytic case)."""
+    s, tau, dt = 0.2, 3.0, 0.2
+    f = M.correlated_as_white(tau, dt)
+    assert f == pytest.approx(math.sqrt(15.0))
+    p = 1e6
+    for _ in range(round(tau / dt)):
+        p = p * (s * f) ** 2 / (p + (s * f) ** 2)
+    assert p == pytest.approx(s * s, rel=1e-4)
+    assert M.correlated_as_white(0.1, 0.2) == 1.0      # shorter than the interval: white
+    assert M.correlated_as_white(3.0, 0.0) == 1.0
+
+
+@pytest.mark.parametrize("euler", ATTITUDES)
 @pytest.mark.parametrize("direction", [1, -1])
 def test_wheel_speed_rows(euler, direction):
     tr = Truth(euler)
