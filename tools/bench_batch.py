@@ -17,7 +17,6 @@ are printed with them.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import shutil
 import sys
@@ -33,18 +32,15 @@ import yaml  # noqa: E402
 from canav.post.batch import find_logs, output_path, run_batch  # noqa: E402
 from canav.service.config import load_config  # noqa: E402
 from canav.service.replay import replay  # noqa: E402
+from canav.sim.runconfig import run_config_dict  # noqa: E402
 from canav.sim.runfile import write_candump  # noqa: E402
 from canav.sim.scenario import scenario, simulate  # noqa: E402
 
 
 def _config(run) -> dict:
-    c, ln = run.config, run.line
-    return {"bus": {"interface": "virtual", "channel": "can0"},
-            "vehicle": {"imu": list(map(float, c.imu_lever)), "antenna": list(map(float, c.antenna_lever))},
-            "guidance": {"line": {"type": "ab", "name": "field",
-                                  "a": [math.degrees(ln.lat_a), math.degrees(ln.lon_a), float(ln.height)],
-                                  "b": [math.degrees(ln.lat_b), math.degrees(ln.lon_b), float(ln.height)]},
-                         "settings": {"swath_width": float(ln.swath_width)}}}
+    d = run_config_dict(run)
+    d["bus"]["channel"] = "can0"
+    return d
 
 
 def _cpu(client=None) -> float:

@@ -158,16 +158,9 @@ def bus_config_for(run: SimRun, navigation: dict | None = None):
     its lever arms, its field line, the simulated sensors' source addresses,
     `navigation` as the YAML section of that name."""
     from canav.service.config import config_from_dict
-    c, ln = run.config, run.line
-    d = {
-        "bus": {"interface": "virtual", "channel": "canav-eval"},
-        "sensors": {"imu": {"sources": [0x80]}, "gnss": {"sources": [0x1C]}, "speed": {"sources": [0xF0]}},
-        "vehicle": {"imu": list(map(float, c.imu_lever)), "antenna": list(map(float, c.antenna_lever))},
-        "guidance": {"line": {"type": "ab", "name": "field",
-                              "a": [math.degrees(ln.lat_a), math.degrees(ln.lon_a), float(ln.height)],
-                              "b": [math.degrees(ln.lat_b), math.degrees(ln.lon_b), float(ln.height)]},
-                     "settings": {"swath_width": float(ln.swath_width)}},
-    }
+    from canav.sim.runconfig import run_config_dict
+    d = run_config_dict(run)
+    d["bus"]["channel"] = "canav-eval"
     if navigation:
         d["navigation"] = dict(navigation)
     return config_from_dict(d)

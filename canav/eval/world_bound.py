@@ -114,17 +114,27 @@ def median_norm(sa: float, sc: float, n: int = 200_000) -> float:
     return float(np.median(np.hypot(sa * rng.standard_normal(n), sc * rng.standard_normal(n))))
 
 
-def road_bound(seed: int, speed: float = ROAD_SPEED, gap: float = GAP, gnss_rate: float = 4.0) -> dict:
+def _gap_bound(wn: WorldNoise, gnss, speed: float, gap: float) -> tuple[float, float]:
+    """The ideal observer's 1-sigma (along-track, cross-track) error at the end of a
+    `gap` s GNSS gap at `speed`, with the world's low-frequency densities: the pitch
+    channel (gyro y, accelerometer x/z) along, the heading channel (gyro z,
+    accelerometer y) across."""
     from canav.eval.outage_bound import outage_bound
-    from canav.sim.sensors import GnssConfig, ImuConfig
-    wn = world_noise(seed, "road", speed)
-    gnss = dataclasses.replace(GnssConfig(), rate=gnss_rate, white_std=0.005)
+    from canav.sim.sensors import ImuConfig
     pitch = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[1]),
                                 accel_noise_density=float(max(wn.accel[0], wn.accel[2])))
     yaw = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[2]),
                               accel_noise_density=float(wn.accel[1]))
     a = outage_bound((gap,), speed, None, 600.0, 0.001, pitch, gnss).along_track[gap]
     c = outage_bound((gap,), speed, None, 600.0, 0.001, yaw, gnss).cross_track[gap]
+    return a, c
+
+
+def road_bound(seed: int, speed: float = ROAD_SPEED, gap: float = GAP, gnss_rate: float = 4.0) -> dict:
+    from canav.sim.sensors import GnssConfig
+    wn = world_noise(seed, "road", speed)
+    gnss = dataclasses.replace(GnssConfig(), rate=gnss_rate, white_std=0.005)
+    a, c = _gap_bound(wn, gnss, speed, gap)
     return {"noise": wn, "along": a, "cross": c, "median": median_norm(a, c)}
 
 
@@ -134,18 +144,12 @@ def burst_bound(seed: int, speed: float = TRACTOR_SPEED, length: float = 2.0) ->
     GNSS gap): the ideal observer's 1-sigma along- and cross-track error at its end
     and the median |e| (a lower bound of the control point's move against the same
     run without the burst)."""
-    from canav.eval.outage_bound import outage_bound
-    from canav.sim.sensors import GnssConfig, ImuConfig
+    from canav.sim.sensors import GnssConfig
     from canav.sim.world import draw_world
     w = draw_world(seed, "field")
     wn = world_noise(seed, "field", speed)
     gnss = dataclasses.replace(GnssConfig(), rate=w.gnss_rate, white_std=w.gnss_white_std)
-    pitch = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[1]),
-                                accel_noise_density=float(max(wn.accel[0], wn.accel[2])))
-    yaw = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[2]),
-                              accel_noise_density=float(wn.accel[1]))
-    a = outage_bound((length,), speed, None, 600.0, 0.001, pitch, gnss).along_track[length]
-    c = outage_bound((length,), speed, None, 600.0, 0.001, yaw, gnss).cross_track[length]
+    a, c = _gap_bound(wn, gnss, speed, length)
     return {"noise": wn, "along": a, "cross": c, "median": median_norm(a, c), "gnss_rate": w.gnss_rate}
 
 

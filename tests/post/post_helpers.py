@@ -1,7 +1,6 @@
 """Simulated logs and their configuration for the post-processing tests."""
 
 import functools
-import math
 
 
 @functools.lru_cache(maxsize=None)
@@ -12,17 +11,10 @@ def sim_run(seed: int, duration: float, name: str = "short"):
 
 def config_dict(run) -> dict:
     """The YAML configuration for a simulated run (lever arms, sources, line)."""
-    c = run.config
-    ln = run.line
-    return {
-        "bus": {"interface": "virtual", "channel": "can0"},
-        "sensors": {"imu": {"sources": [0x80]}, "gnss": {"sources": [0x1C]}, "speed": {"sources": [0xF0]}},
-        "vehicle": {"imu": list(map(float, c.imu_lever)), "antenna": list(map(float, c.antenna_lever))},
-        "guidance": {"line": {"type": "ab", "name": "field",
-                              "a": [math.degrees(ln.lat_a), math.degrees(ln.lon_a), float(ln.height)],
-                              "b": [math.degrees(ln.lat_b), math.degrees(ln.lon_b), float(ln.height)]},
-                     "settings": {"swath_width": float(ln.swath_width)}},
-    }
+    from canav.sim.runconfig import run_config_dict
+    d = run_config_dict(run)
+    d["bus"]["channel"] = "can0"
+    return d
 
 
 def write_log(run, path, t0: float = 1.7e9) -> None:
