@@ -61,18 +61,23 @@ class MeasuredImuNoise:
     def due(self, t: float) -> bool:
         return t >= self._next_t
 
-    def apply(self, t: float, kf, detector=None) -> None:
-        """Set the filter's white-noise densities from the measurements (when changed),
-        and the stationary detector's thresholds from the std at rest (StationaryDetector.follow_noise)."""
+    def apply(self, t: float, kf, detectors=()) -> None:
+        """Set the filter's white-noise densities from the measurements (when
+        changed; kf None before the INS runs), and the stationary detectors'
+        thresholds from the std at rest (StationaryDetector.follow_noise): the
+        aligner's too, so that an idling, vibrating IMU is levelled at rest and
+        not in motion from the GNSS acceleration."""
         c = self.cfg
         self._next_t = t + self.interval
-        if self.meter is None or kf is None:
+        if self.meter is None:
             return
         r = self.meter.result()
         if r is None:
             return
-        if detector is not None:
+        for detector in detectors:
             detector.follow_noise(r.gyro_std, r.accel_std, r.gyro_filter_density, r.accel_filter_density)
+        if kf is None:
+            return
         g = float(np.max(r.gyro_filter_density))
         a = float(np.max(r.accel_filter_density))
         ratio = self.vibration.ratio()

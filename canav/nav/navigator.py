@@ -191,6 +191,11 @@ class Navigator(NavDiagnostics):
         if aid.speed_due(self._speed, t):
             aid.speed_update(self._speed, t)
 
+    @property
+    def _detectors(self) -> tuple:
+        """The stationary detectors whose thresholds follow the noise measured at rest."""
+        return (self.aligner.detector, self.detector)
+
     def _gap_limit(self) -> float:
         """A gap: more than 5 sample intervals (50 ms at 100 Hz), at most max_imu_dt."""
         return min(self.cfg.max_imu_dt, max(5.0 * self.dt_nom, 0.05))
@@ -262,6 +267,8 @@ class Navigator(NavDiagnostics):
             self.state = self.aligner.state
             if self.state == NavState.NAVIGATING:   # aligned but not yet started (no fix yet)
                 self.state = NavState.HEADING_PENDING
+            if self.noise.due(t):
+                self.noise.apply(t, None, self._detectors)
             self._maybe_start(t)
             if self.ins is None:
                 return self._pre_solution(t, flags)
@@ -277,7 +284,7 @@ class Navigator(NavDiagnostics):
         # ---- mechanisation
         self.ins.step(w, f, dt)
         if self.noise.due(t):
-            self.noise.apply(t, self.kf, self.detector)
+            self.noise.apply(t, self.kf, self._detectors)
         corr.decay_markov(dt, c.imu.gyro_markov_tau)
         self.history.append(t, self.ins.snapshot())
         # stationary detection only at low speed (it is costly and meaningless when moving)

@@ -137,7 +137,13 @@ class StationaryNoiseMeter:
     pools the stretches' variances.
 
     speed_max: m/s, a speed hint above this (or none for `hint_timeout`) means moving.
+    The timeout follows the hints' own rate (at least 2.5 intervals): at 1 Hz GNSS
+    every hint is about 1 s old when the next arrives, and a fixed 1 s timeout took
+    each of them for "no recent hint", so an idling vehicle was never measured.
     """
+
+    TIMEOUT_INTERVALS = 2.5      # hint intervals without a hint that mean "no recent hint"
+    MAX_INTERVAL = 5.0           # s: a longer pause between hints is a gap, not the rate
 
     def __init__(self, speed_max: float = 0.1, hint_timeout: float = 1.0, guard: float = 1.0,
                  min_samples: int = 50) -> None:
@@ -146,6 +152,7 @@ class StationaryNoiseMeter:
         self.guard = guard
         self.min_samples = min_samples
         self._t_hint = -math.inf
+        self._hint_dt = 0.0             # interval between the last two hints
         self._slow_since = math.inf     # time since which every hint was slow
         self._held: list = []           # (t, dt, gyro, accel) not yet accepted
         self._g = RunningMoments()
@@ -155,23 +162,37 @@ class StationaryNoiseMeter:
         self._cur: deque = deque(maxlen=30000)   # accepted samples (t, gyro, accel) of the current stretch
         self._blocks: list = []         # (n, gyro block density, accel block density) per stretch
 
+    @property
+    def timeout(self) -> float:
+        """s without a hint after which there is no recent hint."""
+        return max(self.hint_timeout, self.TIMEOUT_INTERVALS * self._hint_dt)
+
+    @property
+    def guard_time(self) -> float:
+        """s held back at each end of a stand: `guard`, and at least 1.5 hint
+        intervals (a start between two 1 Hz hints is seen only at the next one)."""
+        return max(self.guard, 1.5 * self._hint_dt)
+
     def speed_hint(self, t: float, speed: float) -> None:
         if not (math.isfinite(t) and math.isfinite(speed)):
             return
+        dt = t - self._t_hint
+        if 0.0 < dt <= self.MAX_INTERVAL:
+            self._hint_dt = dt
         if speed > self.speed_max:
             self._end_stretch()
             self._slow_since = math.inf
-        elif not math.isfinite(self._slow_since) or t - self._t_hint > self.hint_timeout:
+        elif not math.isfinite(self._slow_since) or dt > self.timeout:
             self._slow_since = t
         self._t_hint = t
 
     def moving(self, t: float) -> bool | None:
         """True / False from the speed hints (None: no recent hint, or in the guard time)."""
-        if t - self._t_hint > self.hint_timeout:
+        if t - self._t_hint > self.timeout:
             return None
         if not math.isfinite(self._slow_since):
             return True
-        return False if t - self._slow_since >= self.guard else None
+        return False if t - self._slow_since >= self.guard_time else None
 
     def _end_stretch(self) -> None:
         self._held.clear()
@@ -208,13 +229,14 @@ class StationaryNoiseMeter:
         self._t_last = t
         if not (math.isfinite(dt) and 0.0 < dt < 0.5):
             return
-        if t - self._t_hint > self.hint_timeout or t - self._slow_since < self.guard:
+        guard = self.guard_time
+        if t - self._t_hint > self.timeout or t - self._slow_since < guard:
             if self._held or self._g.n:
                 self._end_stretch()
             return
         self._held.append((t, dt, gyro, accel))
         # a sample is accepted once the vehicle was still at rest `guard` s later
-        while self._held and self._held[0][0] < t - self.guard:
+        while self._held and self._held[0][0] < t - guard:
             tt, d, g, a = self._held.pop(0)
             self._g.add(g, d)
             self._a.add(a, d)

@@ -64,21 +64,21 @@ FIGURES = [
 
 # the figures of this run not reached yet (canav evaluate-real --short --seeds 1, defaults)
 MEASURED = {
-    "HEAD_STD": "0.293 deg (the aliased vibration integrates as white gyro noise: the ideal observer's "
+    "HEAD_STD": "0.291 deg (the aliased vibration integrates as white gyro noise: the ideal observer's "
                 "lower bound with the world's low-frequency gyro density is 0.149 deg on seed 1, 0.17-0.19 on "
                 "seeds 2-3, python -m canav.eval.world_bound)",
-    "ALONG": "-2.8 cm (the latency error, 17.4 ms, times the speed)",
+    "ALONG": ("-4.2 cm (the latency error times the speed: 10 cm on the first straight, where the latency is "
+              "not estimated before the first turn; 17.4 ms after it)"),
     "LAT": ("17.4 ms off a 34 ms latency floor after 2 min, reported sigma 15.7 ms; no estimator's "
             "sigma can be below 6.2 ms on this run (canav.eval.latency_bound)"),
-    "R_GAP": "3.2 m (4 gaps, largest 6.4 m; the ideal observer's lower bound with the world's aliased "
+    "R_GAP": "3.0 m (4 gaps, largest 6.3 m; the ideal observer's lower bound with the world's aliased "
              "vibration is 2.8 m on seed 1, 3.8-4.0 m on seeds 2-3, python -m canav.eval.world_bound)",
-    "R_MEAN": ("5.3 cm (2.1 cm with the latency given exactly; the latency estimate 35 ms for 30 with "
-               "the NHC's sigma from the lateral acceleration, 41 ms before)"),
-    "BURST": ("8.7 cm: the INS coasting through the 2 s burst (every outlier rejected, no shift taken); "
+    "BURST": ("8.6 cm: the INS coasting through the 2 s burst (every outlier rejected, no shift taken); "
               "the ideal observer's median |e| after 2 s without fixes is 5.6 cm on seed 1 "
               "(python -m canav.eval.world_bound); 4.5 cm before the consider update's conditioned gain"),
-    "P_P95": "6.3 cm (mean 3.4 cm, max 8.9 cm); the same run without faults 5.7 cm: the error is the "
-             "fault-free along-track (latency) error, not the faults' (413 of 415 corrupted frames refused)",
+    "P_P95": ("11.0 cm (mean 5.0 cm, max 12.9 cm); the same run without faults 9.4 cm: the error is the "
+              "fault-free along-track (latency) error of the first straight, not the faults' (413 of 415 "
+              "corrupted frames refused)"),
 }
 
 

@@ -76,6 +76,30 @@ def test_meter_measures_the_noise_with_vibration_within_5_percent():
     assert r.dt == pytest.approx(dt, rel=1e-6)
 
 
+@pytest.mark.parametrize("hint_rate", [1.0, 4.0, 10.0])
+def test_meter_measures_at_every_gnss_rate(hint_rate):
+    """The speed hints come with the fixes: at 1 Hz each is about 1 s old when the
+    next arrives (a fix's frames, the receiver's latency), and a fixed 1 s timeout
+    read every sample as "no recent hint": nothing was measured. The stand (40 s)
+    is measured at every rate, the drive never."""
+    rng = np.random.default_rng(7)
+    dt = 0.01
+    t, g, a, n1 = _stationary_then_moving(rng, 0.05 * DEG, 0.005)
+    m = StationaryNoiseMeter()
+    step = 1.0 / hint_rate
+    t_next = 0.0
+    for i in range(len(t)):
+        if t[i] >= t_next:
+            # the hint arrives 0-60 ms after its fix (jitter): intervals a little over or under 1 / rate
+            m.speed_hint(t[i] + 0.06 * rng.uniform(), 0.0 if i < n1 else 2.0)
+            t_next += step
+        m.add(t[i], g[i], a[i])
+    r = m.result()
+    assert r is not None and r.samples > 0.8 * 35 / dt
+    assert r.samples < n1                               # nothing of the drive
+    np.testing.assert_allclose(r.accel_density, 0.005, rtol=0.05)
+
+
 def test_meter_without_speed_hints_measures_nothing():
     m = StationaryNoiseMeter()
     for i in range(2000):

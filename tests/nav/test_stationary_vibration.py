@@ -140,3 +140,31 @@ def test_a_new_rest_after_a_speed_hint_takes_a_new_reference():
     flags = [d.update(s) for s in
              [ImuSample(s.t, s.gyro, s.accel + np.array([0.5, 0.0, 0.0])) for s in vibrating(200, t0=6.0, seed=7)]]
     assert flags[-1]
+
+
+def test_navigator_levels_a_vibrating_imu_at_rest_before_the_ins_runs():
+    """An idling, tilted IMU standing still with RTK fixes at rest: the noise measured
+    while GNSS says the vehicle stands raises the ALIGNER's detector thresholds too,
+    so the levelling comes from the stand (eq. 3-4, the tilt to within its standard
+    error) and not later, in motion, from the GNSS filter's acceleration. Before, only
+    the INS's detector followed the noise, and it exists only once the INS runs."""
+    from canav.nav import attitude
+    from canav.nav.config import NavConfig
+    from canav.nav.navigator import Navigator
+    from canav.samples import FixMethod, GnssFix
+    roll, pitch = math.radians(1.5), math.radians(-2.0)
+    c_nb = attitude.euler_to_dcm(roll, pitch, 0.0)
+    nav = Navigator(NavConfig())
+    lat, lon = math.radians(52.0), math.radians(5.0)
+    imu = vibrating(4000, seed=7)                      # 40 s
+    k_fix = 0
+    for s in imu:
+        if s.t >= 0.1 * k_fix:
+            nav.feed(GnssFix(t=s.t, lat=lat, lon=lon, height=50.0, method=FixMethod.RTK_FIXED, hdop=0.8))
+            k_fix += 1
+        # the level vibrating sample, tilted: f^b = C_n^b (f^n + vibration)
+        nav.feed(ImuSample(s.t, c_nb.T @ s.gyro, c_nb.T @ s.accel))
+    al = nav.aligner
+    assert al.levelled and al.level_source == "stationary"
+    assert abs(al.roll - roll) < max(3.0 * al.roll_std, math.radians(0.05))
+    assert abs(al.pitch - pitch) < max(3.0 * al.pitch_std, math.radians(0.05))
