@@ -38,7 +38,9 @@ from canav.sim.scenario import scenario, simulate  # noqa: E402
 
 
 def _config(run) -> dict:
-    return run_config_dict(run, channel="can0")
+    d = run_config_dict(run)
+    d["bus"]["channel"] = "can0"
+    return d
 
 
 def _cpu(client=None) -> float:
