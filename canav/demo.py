@@ -42,8 +42,7 @@ def add_parser(subparsers) -> None:
 
 def config_for_run(run, **sections) -> Config:
     """A configuration matching a simulated run (lever arms, field line, sources)."""
-    d = run_config_dict(run)
-    d["bus"]["channel"] = "canav-demo"
+    d = run_config_dict(run, channel="canav-demo")
     for k, v in sections.items():
         d.setdefault(k, {}).update(v) if isinstance(v, dict) else d.__setitem__(k, v)
     return config_from_dict(d)

@@ -38,9 +38,7 @@ from canav.sim.scenario import scenario, simulate  # noqa: E402
 
 
 def _config(run) -> dict:
-    d = run_config_dict(run)
-    d["bus"]["channel"] = "can0"
-    return d
+    return run_config_dict(run, channel="can0")
 
 
 def _cpu(client=None) -> float:

@@ -159,8 +159,7 @@ def bus_config_for(run: SimRun, navigation: dict | None = None):
     `navigation` as the YAML section of that name."""
     from canav.service.config import config_from_dict
     from canav.sim.runconfig import run_config_dict
-    d = run_config_dict(run)
-    d["bus"]["channel"] = "canav-eval"
+    d = run_config_dict(run, channel="canav-eval")
     if navigation:
         d["navigation"] = dict(navigation)
     return config_from_dict(d)

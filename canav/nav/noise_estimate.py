@@ -177,12 +177,13 @@ class StationaryNoiseMeter:
         if not (math.isfinite(t) and math.isfinite(speed)):
             return
         dt = t - self._t_hint
+        paused = dt > self.timeout         # judged on the rate before this hint
         if 0.0 < dt <= self.MAX_INTERVAL:
             self._hint_dt = dt
         if speed > self.speed_max:
             self._end_stretch()
             self._slow_since = math.inf
-        elif not math.isfinite(self._slow_since) or dt > self.timeout:
+        elif not math.isfinite(self._slow_since) or paused:
             self._slow_since = t
         self._t_hint = t
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 import asyncio
 import errno
 import logging
-import math
 import os
 import signal
 import socket
@@ -41,10 +40,12 @@ from canav.bus import j1939 as J
 from canav.bus.candump import RotatingCandump, recorded_time
 from canav.service.config import Config, ConfigError
 from canav.service.pipeline import INPUT_PGNS, TICK, Pipeline
+from canav.service.ticks import TickClock
 
 log = logging.getLogger("canav")
 
-MAX_CATCH_UP = 1200     # missed ticks run after a stall of the loop (60 s); beyond: resume
+TICK_LAG = 0.02         # s: between frames a tick runs this long after its time on the
+                        # receive clock (a frame stamped just before may not be in the socket yet)
 
 
 # ---------------------------------------------------------------------------- systemd
@@ -192,7 +193,8 @@ class Daemon:
         self.recorder: RotatingCandump | None = None
         self.control = None
         self.exit_status = 0
-        self._t_start: float | None = None
+        self.clock = TickClock()
+        self._rx: tuple[float, float] | None = None     # (timestamp, wall time read) of the last frame
         self._line_checked = False
 
     # ---- bus
@@ -215,7 +217,9 @@ class Daemon:
             self._fd = fd
             loop.add_reader(fd, self._readable)
         else:
-            self._notifier = can.Notifier(bus, [self._on_message], timeout=0.1, loop=loop)
+            # the notifier's thread hands each frame to the loop: one thread runs the pipeline
+            self._notifier = can.Notifier(bus, [lambda m: loop.call_soon_threadsafe(self._on_message, m)],
+                                          timeout=0.1, loop=loop)
         self.bus_state = "up"
         log.info("bus open: %s %s (%s)", b.interface, b.channel, "fd on the event loop" if self._fd is not None
                  else "notifier thread")
@@ -311,9 +315,12 @@ class Daemon:
         # the pipeline computes with the time the recording keeps (candump -L: microseconds),
         # so that `canav replay` of the recording gives the frames sent here, byte for byte
         msg.timestamp = recorded_time(msg.timestamp)
+        self._rx = (msg.timestamp, time.time())
         if self.recorder is not None:
             self.recorder.write(msg)
         p = self.pipeline
+        for tick in self.clock.due(msg.timestamp):   # the ticks before this frame first
+            self._send(p.tick(tick))
         self._send(p.process(msg, split=True))   # the navigation outputs first,
         if p.unfinished:
             self._send(p.finish())               # then guidance and the slower outputs
@@ -351,28 +358,36 @@ class Daemon:
             s += f", down for {time.time() - self.down_since:.0f} s"
         return f"{s}; {self.pipeline.summary()}"
 
+    def _receive_clock(self) -> float:
+        """Now on the frames' clock: the last frame's timestamp plus the wall time
+        since it was read (kernel timestamps are wall time; an adapter's or a test's
+        clock may not be), minus TICK_LAG (a frame stamped just before may not be
+        in the socket yet). Before the first frame, the wall clock."""
+        if self._rx is None:
+            return time.time() - TICK_LAG
+        t_frame, wall = self._rx
+        return t_frame + (time.time() - wall) - TICK_LAG
+
     async def _ticker(self) -> None:
-        """Pipeline ticks on the grid k * TICK of the receive clock (as `canav replay`
-        ticks on log time: the same ticks, so a replay of the recording matches), the
-        watchdog and STATUS."""
+        """Between frames, the pipeline's ticks on the receive clock (TickClock: the ticks
+        `canav replay` runs on the recording), the watchdog and STATUS. A tick runs once
+        the socket is drained: every frame stamped before it is read first."""
         wd = watchdog_interval(self.env) if self.config.service.watchdog else None
         next_wd = 0.0
         next_status = 0.0
-        k_last: int | None = math.floor(self._t_start / TICK) if self._t_start is not None else None
         while not self._stop.is_set():
-            k = math.floor(time.time() / TICK)
-            if k_last is None or k < k_last or k - k_last > MAX_CATCH_UP:
-                k_last = k - 1                   # first tick, or the clock stepped
-            if k > k_last and self._fd is not None and self.bus is not None:
-                # frames already received come before the tick (replay's order: every
-                # frame older than the tick first); else a busy loop could tick between
-                # an IMU epoch's ARI and ACCS and flush a half epoch the replay does not
-                for _ in range(16):
-                    if self.bus is None or self._readable() < 256:
-                        break
-            for j in range(k_last + 1, k + 1):
-                self._send(self.pipeline.tick(j * TICK))
-            k_last = k
+            nxt = self.clock.next_tick()
+            if nxt is not None and self._receive_clock() >= nxt:
+                drained = True
+                if self._fd is not None and self.bus is not None:
+                    drained = False
+                    for _ in range(16):
+                        if self.bus is None or self._readable() < 256:
+                            drained = True
+                            break
+                if drained:      # else the frames still queued run the ticks they pass
+                    for tick in self.clock.due(recorded_time(self._receive_clock())):
+                        self._send(self.pipeline.tick(tick))
             mono = time.monotonic()
             if wd is not None and mono >= next_wd:
                 sd_notify("WATCHDOG=1", self.env)
@@ -383,7 +398,8 @@ class Daemon:
                 next_status = mono + self.config.service.status_interval
                 if self.recorder is not None:
                     self.recorder.flush()
-            wait = (k + 1) * TICK - time.time()
+            nxt = self.clock.next_tick()
+            wait = TICK if nxt is None else nxt - self._receive_clock()
             try:
                 await asyncio.wait_for(self._stop.wait(), min(max(wait, 0.001), TICK))
             except asyncio.TimeoutError:
@@ -455,8 +471,9 @@ class Daemon:
             except OSError as exc:
                 log.error("guidance control socket %s: %s", sock, exc)
                 self.control = None
-        t0 = self._t_start = recorded_time(time.time())
+        t0 = recorded_time(time.time())
         start = self.pipeline.start(t0)
+        self.clock.start(t0)
         if self.recorder is not None:       # the claim's start: `canav replay` starts there too
             for m in start:
                 m.timestamp = t0

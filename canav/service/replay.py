@@ -24,10 +24,9 @@ from canav.bus.candump import CandumpWriter
 from canav.bus.logread import ReadStats, candump_frames, is_text_log, other_frames, scan_candump
 from canav.progress import Progress
 from canav.service.config import Config
-from canav.service.pipeline import TICK, Pipeline
+from canav.service.pipeline import Pipeline
+from canav.service.ticks import TickClock
 from canav.userfiles import AtomicOutput, check_input, check_output, signals_deferred
-
-MAX_GAP_TICKS = 1200   # ticks run through a gap of the log (60 s), then time resumes
 
 
 def format_candump(msg: can.Message, channel: str = "can0") -> str:
@@ -74,7 +73,7 @@ def run_frames(pipeline: Pipeline, frames: Iterable[can.Message], realtime: bool
     """Drive the pipeline with frames (and log-time ticks); yields what it sends.
     `done` (optional, .n and .t) follows the input frames whose outputs have all
     been taken by the consumer."""
-    next_k: int | None = None           # ticks at k * TICK of log time, as the daemon's
+    clock = TickClock()                 # ticks at k * TICK of log time, by the daemon's rule
     t0_log = t0_wall = None
     n = 0
     own = _OwnStart(pipeline)
@@ -93,28 +92,21 @@ def run_frames(pipeline: Pipeline, frames: Iterable[can.Message], realtime: bool
             if not pipeline.started:
                 t_start = t
                 yield from pipeline.start(t)
-                next_k = math.floor(t / TICK) + 1
+                clock.start(t)
             n += 1
             if done is not None:
                 done.n, done.t = n, t
             continue
-        if next_k is None or t < next_k * TICK - 1.0:
-            next_k = math.floor(t / TICK) + 1       # first frame, or the log's clock went back
-        k = 0
-        while next_k * TICK <= t and k < MAX_GAP_TICKS:   # a gap: silence shows as it would live
-            yield from pipeline.tick(next_k * TICK)
-            next_k += 1
-            k += 1
-        if next_k * TICK <= t:
-            next_k = math.floor(t / TICK) + 1     # a long gap or a jump forwards: resume on the new time
+        for tick in clock.due(t):       # a gap: silence shows as it would live
+            yield from pipeline.tick(tick)
         yield from pipeline.process(msg)
         n += 1
         if done is not None:
             done.n, done.t = n, t
         if progress is not None and n % 4096 == 0:
             progress.update(n)
-    if next_k is not None:
-        yield from pipeline.tick(next_k * TICK)
+    if clock.next_tick() is not None:
+        yield from pipeline.tick(clock.next_tick())
     if progress is not None:
         progress.update(n)
 

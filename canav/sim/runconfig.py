@@ -35,7 +35,8 @@ def line_degrees(run) -> tuple[list[float], list[float]]:
             [math.degrees(ln.lat_b), math.degrees(ln.lon_b), float(ln.height)])
 
 
-def run_config_dict(run, line_file: str | None = None, line_name: str = "field") -> dict:
+def run_config_dict(run, line_file: str | None = None, line_name: str = "field",
+                    channel: str = "canav-sim") -> dict:
     """The configuration (as a YAML-ready dict) that matches a simulated run:
     the sensors' sources, the lever arms and the field's line (inline, or the
     file `line_file`, relative to the configuration's directory)."""
@@ -48,7 +49,7 @@ def run_config_dict(run, line_file: str | None = None, line_name: str = "field")
         guidance["line_file"] = str(line_file)
         guidance["line_select"] = line_name
     return {
-        "bus": {"interface": "virtual", "channel": "canav-sim"},
+        "bus": {"interface": "virtual", "channel": channel},
         "sensors": {"imu": {"sources": [IMU_SOURCE]}, "gnss": {"sources": [GNSS_SOURCE]},
                     "speed": {"sources": [SPEED_SOURCE]}},
         "vehicle": {"imu": [float(x) for x in c.imu_lever], "antenna": [float(x) for x in c.antenna_lever]},

@@ -100,6 +100,19 @@ def test_meter_measures_at_every_gnss_rate(hint_rate):
     np.testing.assert_allclose(r.accel_density, 0.005, rtol=0.05)
 
 
+def test_meter_a_pause_of_the_hints_restarts_the_guard():
+    """1 Hz hints at rest, then none for 4 s (more than 2.5 intervals of the rate before
+    it): the stand's guard starts again at the next hint, judged on the 1 Hz rate and
+    not on the 4 s pause itself."""
+    m = StationaryNoiseMeter()
+    for k in range(10):
+        m.speed_hint(float(k), 0.0)
+    assert m.moving(9.5) is False
+    m.speed_hint(13.0, 0.0)                       # after the pause
+    assert m.moving(13.2) is None                 # in the guard again
+    assert m.moving(13.0 + m.guard_time + 0.01) is False
+
+
 def test_meter_without_speed_hints_measures_nothing():
     m = StationaryNoiseMeter()
     for i in range(2000):

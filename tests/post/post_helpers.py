@@ -12,9 +12,7 @@ def sim_run(seed: int, duration: float, name: str = "short"):
 def config_dict(run) -> dict:
     """The YAML configuration for a simulated run (lever arms, sources, line)."""
     from canav.sim.runconfig import run_config_dict
-    d = run_config_dict(run)
-    d["bus"]["channel"] = "can0"
-    return d
+    return run_config_dict(run, channel="can0")
 
 
 def write_log(run, path, t0: float = 1.7e9) -> None:

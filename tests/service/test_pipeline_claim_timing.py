@@ -6,7 +6,8 @@ from canav.bus import j1939 as J
 from canav.bus.address_claim import AddressClaimer
 from canav.service.config import name_of
 from canav.service.pipeline import Pipeline
-from canav.service.replay import TICK, run_frames
+from canav.service.pipeline import TICK
+from canav.service.replay import run_frames
 
 
 def test_request_delay_claim_window(short_frames, run_config):

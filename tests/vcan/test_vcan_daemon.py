@@ -200,6 +200,10 @@ def test_end_to_end_against_truth_with_flood(sim, tmp_path):
         if v["Latitude"] is None:
             continue
         t_sim = t_cause[0] + (m.timestamp - t_cause[1])
+        if t_sim > sim.truth.t[-1]:
+            # after the last IMU frame canav predicts for up to silence.imu; the truth
+            # ends with the input (Truth.at would hold its last point: a false error)
+            continue
         if flood_on <= m.timestamp <= flood_off + 2.0:
             flood_t.append(t_sim)
             continue
