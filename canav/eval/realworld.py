@@ -149,12 +149,13 @@ def roll_handover_supported() -> bool:
     return "imu_rotation" in {f.name for f in dataclasses.fields(VehicleConfig)}
 
 
-def operator_config(run):
+def operator_config(run, navigation: dict | None = None):
     """What the operator configures: lever arms, sources, the line (canav.demo.
     config_for_run), the calibrated roll mount where the key exists, and the
-    innovation record for the evaluation."""
+    innovation record for the evaluation; `navigation`: further keys of the
+    configuration's navigation section (diagnostics and tests, not the evaluation)."""
     from canav.demo import config_for_run
-    sections = {"navigation": {"record_innovations": True}}
+    sections = {"navigation": {"record_innovations": True, **(navigation or {})}}
     if run.world is not None and roll_handover_supported():
         sections["vehicle"] = {"imu_rotation": [math.degrees(run.world.mount[0]), 0.0, 0.0]}
     return config_for_run(run, **sections)
@@ -183,15 +184,16 @@ def _latency_attr(nav):
     return None, None
 
 
-def pipeline_run(run, frames=None) -> PipeRun:
+def pipeline_run(run, frames=None, navigation: dict | None = None) -> PipeRun:
     """The run's frames through canav's pipeline, as `canav replay` drives it;
-    the solution of every IMU epoch is kept, with canav's guidance on the line."""
+    the solution of every IMU epoch is kept, with canav's guidance on the line
+    (`navigation`: see operator_config)."""
     from canav.demo import sensor_frames
     from canav.service.pipeline import Pipeline
     from canav.service.replay import run_frames
     if frames is None:
         frames = sensor_frames(run)
-    cfg = operator_config(run)
+    cfg = operator_config(run, navigation)
     pipe = Pipeline(cfg)
     sols: list = []
     t_probe = run.pass_times[0][0] + 120.0

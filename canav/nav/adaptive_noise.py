@@ -1,4 +1,7 @@
-"""Measurement noise adapted from the innovation sequence (covariance matching).
+"""Measurement and process noise adapted from the innovation sequence.
+
+`InnovationScaler`: the measurement noise R of a type, by covariance matching.
+`ProcessNoiseScaler`: the IMU's process noise, by the innovations' whiteness.
 
 For a consistent filter the innovation z = H x + v of a measurement type has
 E[z z^T] = H P H^T + R. Over a window (an exponential one of time constant T)
@@ -21,6 +24,8 @@ verdict). Derivation and the choice of T: docs/derivations/noise-latency-mount.m
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 
 class InnovationScaler:
@@ -69,3 +74,93 @@ class InnovationScaler:
         if self._w >= self.min_weight and self._den > 0.0:
             s = self._num / self._den
             self.scale = self.max_scale if s > self.max_scale else (1.0 if s < 1.0 else s)
+
+
+class ProcessNoiseScaler:
+    """The scale of the IMU's white-noise power from the whiteness of the innovations.
+
+    The innovations of a filter with the right gain are white (Mehra 1970), whatever
+    its Q and R are otherwise. Too little gain, a process noise Q smaller than the
+    IMU's (engine vibration aliased near DC, which no stand measures), leaves part
+    of each error uncorrected for the next epoch: consecutive innovations are
+    positively correlated. Too much gain makes them negatively correlated. Over an
+    exponential window of time constant `window`, with the innovations whitened
+    by their own predicted covariance, u_k = z_k / sqrt(diag S_k),
+
+        rho = sum_k u_k . u_(k-1) / sum_k u_k . u_k
+
+    over consecutive pairs (at most 2.5 mean intervals apart: a gap breaks the
+    chain). Every `step()` (5 s, with the noise measured at rest), rho above
+    `rho_high` multiplies the scale by `step_factor`, rho below `rho_low` divides
+    it, within [1, max_scale]: the measured or configured noise stays the floor.
+    Covariance matching of R (InnovationScaler) reads the same excess as a
+    noisier sensor; a white excess is that, a correlated one is not. As Q grows
+    the gain grows, the innovations whiten, and R's matching sees less excess.
+    Derivation and the measured values: docs/derivations/noise-latency-mount.md,
+    "Process noise from the innovations".
+
+    Parameters
+    ----------
+    window : s, time constant of the sums.
+    max_scale : ceiling of the power scale.
+    rho_high, rho_low : the dead band of the lag-one autocorrelation.
+    step_factor : the scale's change per step.
+    min_weight : consecutive pairs (effective) before the scale moves.
+    """
+
+    __slots__ = ("window", "max_scale", "rho_high", "rho_low", "step_factor", "min_weight",
+                 "_t", "_u", "_dt", "_c0", "_c1", "_w", "scale")
+
+    def __init__(self, window: float = 30.0, max_scale: float = 25.0, rho_high: float = 0.5,
+                 rho_low: float = 0.25, step_factor: float = 1.25, min_weight: float = 20.0) -> None:
+        self.window = window
+        self.max_scale = max_scale
+        self.rho_high = rho_high
+        self.rho_low = rho_low
+        self.step_factor = step_factor
+        self.min_weight = min_weight
+        self.reset()
+
+    def reset(self) -> None:
+        self._t: float | None = None
+        self._u: np.ndarray | None = None
+        self._dt: float | None = None        # mean interval of the innovations
+        self._c0 = self._c1 = self._w = 0.0
+        self.scale = 1.0
+
+    def add(self, t: float, z, s_diag) -> None:
+        """One accepted innovation z with diag S = diag(H P- H^T) + diag R."""
+        u = np.asarray(z, dtype=float) / np.sqrt(np.asarray(s_diag, dtype=float))
+        if not np.all(np.isfinite(u)) or (self._t is not None and t <= self._t):
+            return
+        if self._t is not None:
+            dt = t - self._t
+            f = math.exp(-dt / self.window)
+            self._c0 *= f
+            self._c1 *= f
+            self._w *= f
+            if self._dt is None:
+                self._dt = dt
+            if dt <= 2.5 * self._dt and self._u is not None and len(self._u) == len(u):
+                self._c1 += float(u @ self._u)
+                self._c0 += float(u @ u)
+                self._w += 1.0
+            self._dt += 0.05 * (min(dt, 10.0 * self._dt) - self._dt)
+        self._t = t
+        self._u = u
+
+    def rho(self) -> float | None:
+        """The windowed lag-one autocorrelation (None: too few pairs yet)."""
+        if self._w < self.min_weight or self._c0 <= 0.0:
+            return None
+        return self._c1 / self._c0
+
+    def step(self) -> float:
+        """One step of the scale (every 5 s); returns it."""
+        r = self.rho()
+        if r is not None:
+            if r > self.rho_high:
+                self.scale = min(self.max_scale, self.scale * self.step_factor)
+            elif r < self.rho_low:
+                self.scale = max(1.0, self.scale / self.step_factor)
+        return self.scale

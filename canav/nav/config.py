@@ -170,6 +170,16 @@ class NavConfig:
     adaptive_noise: bool = True
     adaptive_window: float = 30.0           # s, time constant of the innovation statistics
     adaptive_max_scale: float = 10.0        # ceiling of the R variance scale (floor 1)
+    # while driving the process noise follows the whiteness of the GNSS position
+    # innovations (adaptive_noise.ProcessNoiseScaler): their lag-one autocorrelation
+    # above q_adapt_rho_high (too little gain: the IMU noisier than its Q, e.g. engine
+    # vibration aliased near DC) raises the IMU's white-noise power by q_adapt_step
+    # every 5 s, below q_adapt_rho_low lowers it, within [1, q_adapt_max_scale]
+    q_adapt: bool = True
+    q_adapt_rho_high: float = 0.5
+    q_adapt_rho_low: float = 0.25
+    q_adapt_step: float = 1.25
+    q_adapt_max_scale: float = 25.0
 
     imu: ImuNoiseConfig = field(default_factory=ImuNoiseConfig)
     init: InitialUncertainty = field(default_factory=InitialUncertainty)

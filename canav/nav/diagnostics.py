@@ -46,6 +46,11 @@ class NavDiagnostics:
         return self.noise.accel_noise
 
     @property
+    def process_noise_scale(self) -> float:
+        """The in-motion scale of the IMU's white-noise power (ProcessNoiseScaler; 1: none)."""
+        return self.noise.scale
+
+    @property
     def r_scale(self) -> dict:
         """Covariance-matching scalers of R by measurement type (canav.nav.adaptive_noise)."""
         return self.aiding.r_scale

@@ -10,7 +10,9 @@ above the filter's bandwidth averages out, aliased near-DC vibration counts),
 scaled by the square root of the vibration ratio, and the configured imu.*
 value (a floor), per sensor the largest axis (the filter's model is
 isotropic), capped at noise_*_max (docs/derivations/noise-latency-mount.md,
-"Noise from the data").
+"Noise from the data"). While driving, ProcessNoiseScaler scales that power
+up when the GNSS position innovations are correlated from one fix to the next
+(too little gain), and back down to it when they are white (cfg.q_adapt).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import math
 
 import numpy as np
 
+from canav.nav.adaptive_noise import ProcessNoiseScaler
 from canav.nav.noise_estimate import StationaryNoiseMeter, VibrationLevel
 
 
@@ -41,6 +44,9 @@ class MeasuredImuNoise:
         self.gyro_noise = cfg.imu.gyro_noise
         self.accel_noise = cfg.imu.accel_noise
         self._next_t = -math.inf
+        self.in_motion = ProcessNoiseScaler(cfg.adaptive_window, cfg.q_adapt_max_scale, cfg.q_adapt_rho_high,
+                                            cfg.q_adapt_rho_low, cfg.q_adapt_step) if cfg.q_adapt else None
+        self._floor = (self.gyro_noise, self.accel_noise)   # measured at rest, or configured
 
     def add(self, t: float, dt: float | None, gyro: tuple, accel: tuple) -> None:
         """One usable, undegraded IMU sample in vehicle axes."""
@@ -54,9 +60,24 @@ class MeasuredImuNoise:
         if self.meter is not None:
             self.meter.speed_hint(t, speed)
 
+    def innovation(self, t: float, z, s_diag) -> None:
+        """An accepted GNSS position innovation z, diag S (its whiteness: ProcessNoiseScaler)."""
+        if self.in_motion is not None:
+            self.in_motion.add(t, z, s_diag)
+
+    @property
+    def scale(self) -> float:
+        """The in-motion scale of the IMU's white-noise power in use (1: none)."""
+        return self.in_motion.scale if self.in_motion is not None else 1.0
+
     def restart(self) -> None:
-        """A new INS filter: the measured values are applied at once."""
+        """A new INS filter: the measured values are applied at once, the in-motion
+        scale starts again from 1."""
         self._next_t = -math.inf
+        # the new filter has the configured densities: the next apply sets them
+        self.gyro_noise, self.accel_noise = self.cfg.imu.gyro_noise, self.cfg.imu.accel_noise
+        if self.in_motion is not None:
+            self.in_motion.reset()
 
     def due(self, t: float) -> bool:
         return t >= self._next_t
@@ -69,14 +90,16 @@ class MeasuredImuNoise:
         not in motion from the GNSS acceleration."""
         c = self.cfg
         self._next_t = t + self.interval
-        if self.meter is None:
-            return
-        r = self.meter.result()
-        if r is None:
-            return
-        for detector in detectors:
-            detector.follow_noise(r.gyro_std, r.accel_std, r.gyro_filter_density, r.accel_filter_density)
+        if kf is not None and self.in_motion is not None:
+            self.in_motion.step()
+        r = self.meter.result() if self.meter is not None else None
+        if r is not None:
+            for detector in detectors:
+                detector.follow_noise(r.gyro_std, r.accel_std, r.gyro_filter_density, r.accel_filter_density)
         if kf is None:
+            return
+        if r is None:
+            self._set(kf)
             return
         g = float(np.max(r.gyro_filter_density))
         a = float(np.max(r.accel_filter_density))
@@ -88,6 +111,14 @@ class MeasuredImuNoise:
             a *= math.sqrt(max(1.0, ratio[1]))
         g = min(c.noise_gyro_max, max(c.imu.gyro_noise, g))
         a = min(c.noise_accel_max, max(c.imu.accel_noise, a))
+        self._floor = (g, a)
+        self._set(kf)
+
+    def _set(self, kf) -> None:
+        """The filter's densities: the floor (at rest, or configured) times the
+        square root of the in-motion power scale (when changed)."""
+        k = math.sqrt(self.scale)
+        g, a = self._floor[0] * k, self._floor[1] * k
         if g != self.gyro_noise or a != self.accel_noise:
             self.gyro_noise, self.accel_noise = g, a
             kf.set_imu_noise(g, a)
