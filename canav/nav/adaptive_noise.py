@@ -109,7 +109,9 @@ class ProcessNoiseScaler:
     """
 
     __slots__ = ("window", "max_scale", "rho_high", "rho_low", "step_factor", "min_weight",
-                 "_t", "_u", "_dt", "_c0", "_c1", "_w", "scale")
+                 "_t", "_u", "_dt", "_c0", "_c1", "_w", "_new", "scale")
+
+    MIN_NEW = 3          # consecutive pairs since the last step for the next one to move
 
     def __init__(self, window: float = 30.0, max_scale: float = 25.0, rho_high: float = 0.5,
                  rho_low: float = 0.25, step_factor: float = 1.25, min_weight: float = 20.0) -> None:
@@ -126,6 +128,7 @@ class ProcessNoiseScaler:
         self._u: np.ndarray | None = None
         self._dt: float | None = None        # mean interval of the innovations
         self._c0 = self._c1 = self._w = 0.0
+        self._new = 0                        # pairs since the last step
         self.scale = 1.0
 
     def add(self, t: float, z, s_diag) -> None:
@@ -145,6 +148,7 @@ class ProcessNoiseScaler:
                 self._c1 += float(u @ self._u)
                 self._c0 += float(u @ u)
                 self._w += 1.0
+                self._new += 1
             self._dt += 0.05 * (min(dt, 10.0 * self._dt) - self._dt)
         self._t = t
         self._u = u
@@ -156,7 +160,11 @@ class ProcessNoiseScaler:
         return self._c1 / self._c0
 
     def step(self) -> float:
-        """One step of the scale (every 5 s); returns it."""
+        """One step of the scale (every 5 s); returns it. Without new pairs since the
+        last step (a GNSS gap: the window holds only old evidence) the scale stays."""
+        if self._new < self.MIN_NEW:
+            return self.scale
+        self._new = 0
         r = self.rho()
         if r is not None:
             if r > self.rho_high:

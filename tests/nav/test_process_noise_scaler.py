@@ -118,3 +118,17 @@ def test_the_scale_multiplies_the_floor_and_a_new_filter_gets_the_noise_in_use()
     m.apply(10.0, kf2)
     assert m.scale == 1.0
     assert kf2.densities == pytest.approx((3.0 * g0, 2.0 * a0))
+
+
+def test_without_new_innovations_the_scale_stays():
+    """A GNSS gap: the window still says "correlated", but it holds no new evidence,
+    so the steps during the gap leave the scale where it was."""
+    rng = np.random.default_rng(5)
+    q = ProcessNoiseScaler(window=30.0)
+    t = 0.0
+    for u in ar1(0.85, 600, rng):              # 60 s of correlated innovations
+        t += 0.1
+        q.add(t, u, np.ones(3))
+    assert q.step() == 1.25
+    for _ in range(6):                         # 30 s of gap: no innovations
+        assert q.step() == 1.25
