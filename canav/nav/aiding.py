@@ -290,11 +290,13 @@ class InsAiding:
 
     def _adapt(self, kind: str, t: float, res, R_used, R_nom, rows=slice(None)) -> None:
         """An accepted innovation (its rows `rows`) into the scale of its type."""
-        if not self.cfg.adaptive_noise or kind not in self.r_scale or not res.accepted or res.innovation is None:
+        if not res.accepted or res.innovation is None:
+            return
+        if kind == "position":       # the process noise's whiteness law (cfg.q_adapt)
+            self.noise.innovation(t, res.innovation[rows], res.s_diag[rows])
+        if not self.cfg.adaptive_noise or kind not in self.r_scale:
             return
         self.r_scale[kind].add(t, res.innovation[rows], res.s_diag[rows], R_used, R_nom)
-        if kind == "position":
-            self.noise.innovation(t, res.innovation[rows], res.s_diag[rows])
 
     def update(self, kind: str, t: float, z, H, R, gate):
         """A gated update of kind `kind` (R scaled by its type's covariance

@@ -132,3 +132,20 @@ def test_without_new_innovations_the_scale_stays():
     assert q.step() == 1.25
     for _ in range(6):                         # 30 s of gap: no innovations
         assert q.step() == 1.25
+
+
+def test_the_law_hears_the_position_innovations_with_rs_matching_off():
+    """cfg.adaptive_noise (R's covariance matching) off: the accepted position
+    innovations still reach the process-noise law; rejected ones never do."""
+    from types import SimpleNamespace
+
+    from canav.nav.aiding import InsAiding
+    heard = []
+    stub = SimpleNamespace(cfg=SimpleNamespace(adaptive_noise=False), r_scale={},
+                           noise=SimpleNamespace(innovation=lambda t, z, s: heard.append((t, list(z)))))
+    ok = SimpleNamespace(accepted=True, innovation=np.array([0.1, -0.2, 0.0]), s_diag=np.ones(3))
+    bad = SimpleNamespace(accepted=False, innovation=np.array([5.0, 5.0, 5.0]), s_diag=np.ones(3))
+    InsAiding._adapt(stub, "position", 1.0, ok, np.ones(3), np.ones(3))
+    InsAiding._adapt(stub, "position", 2.0, bad, np.ones(3), np.ones(3))
+    InsAiding._adapt(stub, "nhc", 3.0, ok, np.ones(3), np.ones(3))
+    assert heard == [(1.0, [0.1, -0.2, 0.0])]
