@@ -11,14 +11,15 @@ list of frames a call returns. Procedure:
 * The tick (or received frame) that reaches the delay sends our claim (PGN
   60928, NAME) from the preferred address, or, when a reply showed it held by a
   lower NAME, from the next free address of the pool. State CLAIMING;
-  `can_send` becomes True only after 250 ms without a contending claim (the
-  contention window before any other traffic).
+  `can_send` becomes True only after `claim_wait` (250 ms, or longer when the
+  caller asks) without a contending claim (the contention window before any
+  other traffic; ISO 11783-5 asks for at least 250 ms).
 * A request for 60928 (global or to our address) is answered with our claim, or,
   when we have no address, with "cannot claim" (from 254) after a pseudo-random
   delay of 0-153 ms (returned by the tick that reaches it).
 * A claim of our address by another NAME: the numerically lower NAME keeps it.
   We win: claim again. We lose: an arbitrary-address-capable node claims the
-  next free address of `address_pool` (and waits 250 ms again); otherwise it
+  next free address of `address_pool` (and waits `claim_wait` again); otherwise it
   sends "cannot claim" and stays silent (state CANNOT_CLAIM, can_send False).
 * Any other frame that uses our source address is a conflict: claim again
   (at most once per `reclaim_interval`).
@@ -37,7 +38,8 @@ import can
 from canav.bus import j1939 as J
 from canav.bus.dbc import default_index
 
-CLAIM_WAIT = 0.250          # s: contention window after a claim before other traffic
+CLAIM_WAIT = 0.250          # s: ISO 11783-5's contention window after a claim before other traffic
+                            # (the shortest `claim_wait`)
 _M64 = (1 << 64) - 1
 DELAY_STEP = 0.6e-3         # s: pseudo-random delays are 0..255 steps of 0.6 ms (0-153 ms)
 _NAME_FIELDS = ("IdentityNumber", "ManufacturerCode", "EcuInstance", "FunctionInstance", "Function",
@@ -72,7 +74,7 @@ def is_arbitrary_capable(name: int) -> bool:
 class ClaimState(Enum):
     IDLE = "idle"                  # start() not called yet
     REQUESTING = "requesting"      # request sent, collecting replies for the random delay
-    CLAIMING = "claiming"          # claim sent, waiting 250 ms for contention
+    CLAIMING = "claiming"          # claim sent, waiting claim_wait (>= 250 ms) for contention
     CLAIMED = "claimed"            # address held; may send
     CANNOT_CLAIM = "cannot_claim"  # no address; silent except for "cannot claim"
 
@@ -80,17 +82,20 @@ class ClaimState(Enum):
 class AddressClaimer:
     def __init__(self, name: int, preferred: int, arbitrary_capable: bool | None = None,
                  address_pool: Iterable[int] = range(128, 248), reclaim_interval: float = 1.0,
-                 answered_pgns: Iterable[int] = ()) -> None:
+                 answered_pgns: Iterable[int] = (), claim_wait: float = CLAIM_WAIT) -> None:
         if not 0 <= name < 1 << 64:
             raise ValueError("NAME must be a 64-bit unsigned integer")
         if not 0 <= preferred <= 253:
             raise ValueError(f"preferred address {preferred} out of range 0..253")
+        if not claim_wait >= CLAIM_WAIT:
+            raise ValueError(f"claim_wait {claim_wait} s shorter than ISO 11783-5's {CLAIM_WAIT} s")
         self.name = name
         self.preferred = preferred
         self.arbitrary_capable = is_arbitrary_capable(name) if arbitrary_capable is None else arbitrary_capable
         self.address_pool = tuple(a for a in address_pool if 0 <= a <= 253)
         self.reclaim_interval = reclaim_interval
         self.answered_pgns = set(answered_pgns) | {J.PGN_ADDRESS_CLAIMED}
+        self.claim_wait = float(claim_wait)
         self.state = ClaimState.IDLE
         self._address = preferred
         self._deadline = 0.0
@@ -132,7 +137,7 @@ class AddressClaimer:
     def _begin_claim(self, sa: int, now: float) -> list[can.Message]:
         self._address = sa
         self.state = ClaimState.CLAIMING
-        self._deadline = now + CLAIM_WAIT
+        self._deadline = now + self.claim_wait
         return [self._claim(sa, now)]
 
     def _cannot_claim(self, now: float) -> list[can.Message]:

@@ -45,7 +45,8 @@ from canav.service.ticks import TickClock
 log = logging.getLogger("canav")
 
 TICK_LAG = 0.02         # s: between frames a tick runs this long after its time on the
-                        # receive clock (a frame stamped just before may not be in the socket yet)
+                        # receive clock (a frame stamped just before may not be in the socket yet);
+                        # pipeline.CLAIM_MARGIN lengthens the claim's contention window to cover it
 
 
 # ---------------------------------------------------------------------------- systemd

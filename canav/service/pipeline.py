@@ -10,8 +10,8 @@ frames' timestamps (kernel receive timestamps on SocketCAN, log timestamps in
 replay), and `tick`'s argument on the same clock.
 
 * Address claim first: nothing but the claim procedure is sent until the
-  claimer holds an address (AddressClaimer.can_send); the encoder and the
-  decoder follow the claimed address.
+  claimer holds an address (AddressClaimer.can_send, 250 ms plus CLAIM_MARGIN
+  after the claim); the encoder and the decoder follow the claimed address.
 * Output rates are scheduled on sensor time: an output is due on the first IMU
   epoch at or after its due time, so no output runs faster than the IMU.
 * GNSS latency: 129029's time of fix is mapped onto the receive clock with a
@@ -42,7 +42,7 @@ import can
 import numpy as np
 
 from canav.bus import j1939 as J
-from canav.bus.address_claim import AddressClaimer
+from canav.bus.address_claim import CLAIM_WAIT, AddressClaimer
 from canav.bus.errors import DecodeError
 from canav.bus.inputs import InputDecoder, MachineStatus
 from canav.bus.outputs import OutputEncoder, StatusFault
@@ -71,6 +71,15 @@ TIME_JUMP_FORWARD = 5.0   # s: a gap this long between consecutive frames is a j
 # s between Pipeline.tick calls, on the grid k * TICK of the receive clock: the daemon's
 # timer and `canav replay`'s log-time ticks both use it
 TICK = 0.05
+# s added to ISO 11783-5's 250 ms contention window after our claim. The daemon runs a
+# tick between frames TICK_LAG (canav.service.daemon, 20 ms) after its time on the receive
+# clock, so a claim sent from such a tick leaves up to TICK_LAG after the `now` that starts
+# the window, while a frame's ticks (stamped with its real time) end it on time: without
+# the margin, outputs followed the claim on the wire after 235 ms (one CI run of
+# tests/vcan). The margin is TICK_LAG plus 10 ms for an event loop that runs the tick
+# late (at least TICK_LAG: a test says so). Replay waits as long: live and replay send
+# the same frames.
+CLAIM_MARGIN = 0.03
 
 
 @dataclass
@@ -94,7 +103,8 @@ class Pipeline:
         self.config = cfg = config
         s = cfg.sensors
         self.claimer = AddressClaimer(name_of(cfg.node), cfg.node.preferred_address,
-                                      cfg.node.arbitrary_address_capable)
+                                      cfg.node.arbitrary_address_capable,
+                                      claim_wait=CLAIM_WAIT + CLAIM_MARGIN)
         icfg = cfg.input_config if cfg.input_config is not None else input_config(s)
         self.decoder = InputDecoder(dataclasses.replace(icfg, machine_status=True),
                                     own_address=cfg.node.preferred_address)

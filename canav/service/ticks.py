@@ -13,6 +13,7 @@ the frames sent live.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from canav.service.pipeline import TICK
 
@@ -32,16 +33,21 @@ class TickClock:
         """The pipeline started at t: the first tick is the next one after t."""
         self.next_k = math.floor(t / TICK) + 1
 
-    def due(self, t: float) -> list[float]:
+    def due(self, t: float) -> Sequence[float]:
         """The times of the ticks to run before a frame stamped t (every tick at
-        or before t not run yet, at most MAX_GAP_TICKS of them). The first time
-        seen, and a time BACK_JUMP or more before the next tick (the clock went
+        or before t not run yet, at most MAX_GAP_TICKS of them), in a list; none
+        due is an empty tuple (called for every frame: nothing allocated). The first
+        time seen, and a time BACK_JUMP or more before the next tick (the clock went
         back), restart the ticks after t; after a gap longer than MAX_GAP_TICKS
         they resume after t."""
         k = self.next_k
-        if k is None or t < k * TICK - BACK_JUMP:
+        if k is not None and t < k * TICK:
+            if t >= k * TICK - BACK_JUMP:
+                return ()                   # before the next tick: most frames
+            k = None
+        if k is None:
             self.next_k = math.floor(t / TICK) + 1
-            return []
+            return ()
         out = []
         while k * TICK <= t and len(out) < MAX_GAP_TICKS:
             out.append(k * TICK)

@@ -69,6 +69,18 @@ def test_start_sends_request_then_claims_after_the_name_delay_then_waits_250ms()
     assert c.can_send and c.address == 0x1C
 
 
+
+def test_a_longer_claim_wait_holds_traffic_back_longer_never_shorter():
+    c = AddressClaimer(NAME, 0x1C, claim_wait=0.28)
+    t = claimed(c)
+    c.tick(t + 0.279)
+    assert not c.can_send                                     # still in the longer window
+    c.tick(t + 0.280)
+    assert c.can_send
+    assert AddressClaimer(NAME, 0x1C).claim_wait == 0.25      # ISO 11783-5's 250 ms by default
+    with pytest.raises(ValueError, match="claim_wait"):
+        AddressClaimer(NAME, 0x1C, claim_wait=0.249)          # at least 250 ms
+
 def test_claim_delay_comes_from_the_name():
     delays = {delay_of(make_name(i, 999, 130)) for i in range(200)}
     assert len(delays) > 100                                 # NAMEs differ -> delays differ

@@ -16,11 +16,11 @@ from canav.service.ticks import BACK_JUMP, MAX_GAP_TICKS, TickClock
 
 def test_ticks_at_or_before_a_frame_run_once_in_order():
     c = TickClock()
-    assert c.due(10.01) == []                      # the first time starts the ticks after it
+    assert c.due(10.01) == ()                      # the first time starts the ticks after it
     assert c.next_tick() == 10.05
-    assert c.due(10.049) == []
+    assert c.due(10.049) == ()
     assert c.due(10.05) == [10.05]                 # a frame stamped at the tick: the tick first
-    assert c.due(10.05) == []                      # once
+    assert c.due(10.05) == ()                      # once
     got = c.due(10.26)
     assert got == [10.10, 10.15, 10.20, 10.25] or all(math.isclose(a, b) for a, b in
                                                      zip(got, [10.10, 10.15, 10.20, 10.25]))
@@ -32,7 +32,7 @@ def test_clock_going_back_restarts_and_a_long_gap_resumes():
     c = TickClock()
     c.start(100.0)
     c.due(101.0)
-    assert c.due(101.0 - BACK_JUMP - 0.1) == []    # back by more than BACK_JUMP: restart after it
+    assert c.due(101.0 - BACK_JUMP - 0.1) == ()    # back by more than BACK_JUMP: restart after it
     assert math.isclose(c.next_tick(), math.floor((101.0 - BACK_JUMP - 0.1) / TICK) * TICK + TICK)
     c.start(0.0)
     got = c.due(1000.0)                            # 20000 ticks of gap
@@ -75,8 +75,7 @@ def test_daemon_runs_the_ticks_a_late_frame_passes_before_it_as_replay_does():
     for m in frames:
         daemon._on_message(can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id))
     replayed = _Calls()
-    for _ in run_frames(replayed, frames):
-        pass
+    list(run_frames(replayed, frames))
     # replay ticks once more after its last frame
     assert live.calls == replayed.calls[:len(live.calls)]
     assert len(replayed.calls) - len(live.calls) == 1
