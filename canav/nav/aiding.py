@@ -95,6 +95,7 @@ class InsAiding:
         self.last_position_nis = math.nan
         self.monitor = InnovationMonitor(cfg.innovation_monitor)   # rejected fixes: bad, or the filter wrong
         self.att_holdoff_until = -math.inf
+        self.hold_until = -math.inf     # sensor states held until then (after a reacquisition)
         self.att_next_t = -math.inf
         self.nhc_next_t = -math.inf
         self.speed_next_t = -math.inf
@@ -119,6 +120,7 @@ class InsAiding:
             self.t_fix_used += dt
         self.monitor.shift_time(dt)
         self.att_holdoff_until += dt
+        self.hold_until += dt
         self.att_next_t += dt
         self.nhc_next_t += dt
         self.speed_next_t += dt
@@ -271,15 +273,31 @@ class InsAiding:
             return f
         return dataclasses.replace(f, t_meas=float(f.t_meas if f.t_meas is not None else f.t) - self.tau_gnss)
 
-    def _consider(self):
-        """States an update must not estimate now: the latency outside turns (docs)."""
+    def _consider(self, t: float):
+        """States an update at t must not estimate now: every state but attitude,
+        velocity and position for reacquire_hold after a reacquisition; else the
+        latency outside turns (docs)."""
         L, c = self.layout, self.cfg
+        if t < self.hold_until:
+            return self._held_after_reacquire() or None
         if L.latency is None or c.latency_turn_rate <= 0.0:
             return None
         i = L.comp("latency", X)
         if self.kf.P[i, i] <= c.latency_free_std ** 2:
             return None
         return None if abs(float(self.mean_rate()[Z])) >= c.latency_turn_rate else [i]
+
+    def _held_after_reacquire(self) -> list[int]:
+        """Indices of the states beyond attitude, velocity and position. Right after a
+        reacquisition the navigation error is far outside the linear range their
+        correlations with it were built in: an update would move them by what is
+        really a position, velocity or heading error."""
+        L = self.layout
+        nav = set()
+        for name in ("att", "vel", "pos"):
+            sl = getattr(L, name)
+            nav.update(range(sl.start, sl.stop))
+        return [i for i in range(L.n) if i not in nav]
 
     def _scaled(self, kind: str, R: np.ndarray) -> np.ndarray:
         """R of a measurement type times its covariance-matching scale (>= 1)."""
@@ -302,7 +320,7 @@ class InsAiding:
         """A gated update of kind `kind` (R scaled by its type's covariance
         matching), recorded, fed back when accepted."""
         R_nom, R = R, self._scaled(kind, R)
-        res = self.kf.update(z, H, R, gate, self._consider())
+        res = self.kf.update(z, H, R, gate, self._consider(t))
         self.record(kind, t, res.nis, res.dof, res.accepted, z)
         if res.accepted:
             self.feedback(res.dx)
@@ -384,7 +402,7 @@ class InsAiding:
                 R = np.concatenate([R, Ra])
             else:
                 Ra = None
-        res = self.kf.update(z, H, R, None, self._consider())
+        res = self.kf.update(z, H, R, None, self._consider(tm))
         if res.accepted:
             self.feedback(res.dx)
             self._adapt("position", tm, res, R[:n_pos], R_nom, slice(None, n_pos))
@@ -401,9 +419,11 @@ class InsAiding:
         c = self.cfg
         fl = c.reacquire_floor
         ins_wrong = fix_agrees(self.gnss_filter, f, sh)
-        reacquire_covariance(self.kf.P, self.layout, v, sh, sv, self.ins.vel, fl.velocity,
+        reacquire_covariance(self.kf.P, self.layout, v, sh, sv, self.ins.vel,
+                             attitude.dcm_to_euler(self.ins.dcm())[2], fl.velocity,
                              fl.heading_ins_wrong if ins_wrong else fl.heading)
         self._cache = None
+        self.hold_until = tm + c.reacquire_hold
         res = self.update("shift", tm, z, H, R, None)
         self.monitor.accepted()
         if not res.accepted:

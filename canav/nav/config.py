@@ -249,6 +249,10 @@ class NavConfig:
     shift_accept_time: float = 1.0  # s of consecutive rejections (>= shift_accept_count) -> accept a shift
     shift_accept_count: int = 3
     shift_attitude_holdoff: float = 3.0  # s without 12-state attitude after an accepted shift
+    # s after a reacquisition (consistent rejected fixes taken) during which the updates
+    # estimate only attitude, velocity and position; the sensor, GNSS-bias, latency and
+    # mount states are held (docs/derivations/innovation-monitor.md, "Reacquisition")
+    reacquire_hold: float = 2.0
     # consecutive rejected fixes (INS filter): a consistent offset opens the
     # navigation covariance (issue 10 item 3, docs/derivations/innovation-monitor.md);
     # shift_accept_* above remain the rule of the 12-state filter's own gate

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from canav.nav import earth
 from canav.nav.state import GNSS, D, E, N
 from canav.samples import FixMethod, GnssFix
@@ -118,21 +120,37 @@ def fix_agrees(gf, fix: GnssFix, sigma_h: float) -> bool:
     return math.hypot(d[N], d[E]) <= 3.0 * math.sqrt(max(var, 0.0)) + 0.05
 
 
-def reacquire_covariance(P, layout, verdict, sigma_h: float, sigma_v: float, vel_ned, vel_floor: float,
-                         heading_floor: float) -> None:
+def reacquire_covariance(P, layout, verdict, sigma_h: float, sigma_v: float, vel_ned, yaw: float,
+                         vel_floor: float, heading_floor: float) -> None:
     """Open the navigation covariance P (in place) to a consistent run of
     rejected fixes (canav.nav.innovation_monitor.Verdict, innovations in NED):
     position by the fitted offset now (plus the fix noise), velocity by its
-    drift (plus vel_floor), heading by the drift across the track over the
-    speed (a heading error d_psi moves the position sideways at v d_psi; plus
-    heading_floor). docs/derivations/innovation-monitor.md, "Reacquisition"."""
+    drift (plus vel_floor), heading by the angle between the INS yaw and the
+    course the fixes show (the INS velocity plus the drift; folded to 90 deg,
+    either way of travel; plus heading_floor). docs/derivations/innovation-monitor.md,
+    "Reacquisition"."""
     off, rate = verdict.offset, verdict.rate
+    drift2 = float(np.dot(rate, rate))
     for i in range(off.size):
-        p, v = layout.comp("pos", i), layout.comp("vel", i)
+        p = layout.comp("pos", i)
         P[p, p] += float(off[i]) ** 2 + (sigma_h if i < 2 else sigma_v) ** 2
-        P[v, v] += float(rate[i]) ** 2 + vel_floor ** 2
-    vn, ve = float(vel_ned[N]), float(vel_ned[E])
-    speed = math.hypot(vn, ve)
-    d_psi = (float(rate[E]) * vn - float(rate[N]) * ve) / (speed * speed) if speed > 0.5 else 0.0
+    for i in range(3):
+        v = layout.comp("vel", i)
+        P[v, v] += drift2 + vel_floor ** 2
+    d_psi = heading_gap(vel_ned, rate, yaw)
     k = layout.comp("att", D)                     # phi_D: the heading's error
     P[k, k] += d_psi ** 2 + heading_floor ** 2
+
+
+def heading_gap(vel_ned, drift, yaw: float, min_speed: float = 0.5) -> float:
+    """|yaw - course| [rad] of the velocity the fixes show (the INS velocity plus
+    the drift of the innovations, NED), folded into [0, pi/2] (forward or
+    reverse); 0 below min_speed. A heading error turns the course through the
+    non-holonomic constraint, a velocity error alone does not: the witness is
+    the INS's own yaw, not the direction of its (possibly wrong) velocity."""
+    vn = float(vel_ned[N]) + float(drift[N])
+    ve = float(vel_ned[E]) + float(drift[E])
+    if math.hypot(vn, ve) < min_speed:
+        return 0.0
+    d = abs(math.remainder(float(yaw) - math.atan2(ve, vn), math.pi))    # in [0, pi/2]
+    return d

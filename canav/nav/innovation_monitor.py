@@ -151,9 +151,7 @@ def consistency_test(t, z, r, alpha: float, direction: bool = False, f_test: boo
     rate = b * s_ref
     p_dir = direction_p_value(z) if direction and d >= 2 else math.nan
     by_direction = bool(p_dir < alpha)
-    if n < 4:
-        if by_direction:                                 # too few for a line: the offset is the mean
-            offset, rate = a * s_ref, np.zeros(d)
+    if n < 4:                                            # too few for the F test; the line is fitted
         return Verdict(by_direction, math.nan, lim, n, d, offset, rate, math.nan, p_dir)
     rss = float(np.sum(e * e)) / (n - 2)
     scatter = math.sqrt(rss / d)

@@ -109,6 +109,24 @@ def test_drifting_offset_gives_its_rate():
     assert v.scatter < 3.0
 
 
+def test_three_rejections_of_a_fast_drift_give_its_rate_and_latest_offset():
+    """The verdict from 3 rejections (the direction test's minimum) carries the line
+    through them: after a GNSS gap the INS velocity can be 10 m/s off, and at 4 Hz
+    three rejected fixes 0.25 s apart already show it; the mean of the three would
+    lag the latest offset by the drift times 0.25 s and show no drift at all."""
+    rng = np.random.default_rng(7)
+    mon = InnovationMonitor()
+    drift = np.array([9.7, -18.6, 0.3])            # m/s, as road seed 10 after a gap
+    off0 = np.array([30.0, -80.0, -5.0])
+    v = None
+    for k in range(3):
+        t = 0.25 * k
+        v = mon.rejected(t, off0 + drift * t + 0.02 * rng.standard_normal(3), [4e-4, 4e-4, 1e-3])
+    assert v is not None and v.consistent and v.n == 3
+    np.testing.assert_allclose(v.rate, drift, atol=0.3)
+    np.testing.assert_allclose(v.offset, off0 + drift * 0.5, atol=0.05)
+
+
 def test_random_burst_is_never_taken_for_an_offset():
     """20 rejections of a 2 s multipath burst (0.5 m, each in its own
     direction), tested after every rejection at the default alpha (1e-4): no
