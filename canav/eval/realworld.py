@@ -285,15 +285,18 @@ def _chi2_hi(dof) -> float:
 
 
 def consistency(pr: PipeRun, mask) -> dict:
-    """NEES(2) of the horizontal position in mask and NIS of every position fix:
-    mean, share above the chi-square 97.5 % bound."""
+    """NEES(2) of the horizontal position in mask and NIS of the position fixes:
+    the share of every fix above the chi-square 97.5 % bound, and the mean NIS per
+    dof of the fixes taken (a rejected outlier's NIS says how bad the fix was, not
+    how consistent the filter is: one foreign frame read as a fix made a mean of 1e9)."""
     ne = pr.errs.nees_h[mask]
     ne = ne[np.isfinite(ne)]
     hi2 = _chi2_hi(2)
     nis, above = [], []
     for row in pr.track.innovations:
         if row[1] == "position" and row[2] is not None and math.isfinite(row[2]):
-            nis.append(row[2] / row[3])
+            if row[4]:
+                nis.append(row[2] / row[3])
             above.append(row[2] > _chi2_hi(row[3]))
     return {"nees": ne, "nees_above": (ne > hi2), "nis_per_dof": np.array(nis), "nis_above": np.array(above)}
 
@@ -524,7 +527,7 @@ def _cons_checks(case, results) -> list[Check]:
                  f"mean {np.mean(ne):.3g} (2 expected)" if ne.size else ""),
            Check(case, "position NIS: share above the chi2 97.5 % bound",
                  float(np.mean(nia)) if nia.size else math.nan, "<=", NEES_ABOVE_MAX, "",
-                 f"mean NIS/dof {np.mean(nis):.3g} (1 expected)" if nis.size else "")]
+                 f"mean NIS/dof of the fixes taken {np.mean(nis):.3g} (1 expected)" if nis.size else "")]
     return out
 
 

@@ -361,13 +361,12 @@ class InsAiding:
         z, H, R_nom = M.gnss_position(L, past[SNAP_LAT], past[SNAP_LON], past[SNAP_H], cbn, self.imu_to_antenna_b,
                                       f.lat, f.lon, f.height, sh, sv, self.corrections.gnss_bias, v_ant)
         R = self._scaled("position", R_nom)
-        gate = c.gate_position if f.height is not None else c.gate_position * 0.85
+        no_height = 1.0 if f.height is not None else 0.85      # about chi2(2) / chi2(3) at the same level
+        gate = c.gate_position * no_height
         nis = self.kf.nis(z, H, R)
         self.last_position_nis = nis
         if nis > gate:
-            self.record("position", tm, nis, z.size, False, z)
-            self.stats["gnss_rejected"] += 1
-            self.flags |= _NF_GNSS_OUTLIER
+            self._rejected(tm, nis, z)
             # an isolated outlier stays rejected; consecutive rejections that agree
             # with each other mean the filter (or the fixes as a whole) moved
             v = self.monitor.rejected(tm, z, R)
@@ -377,6 +376,12 @@ class InsAiding:
         v = self.monitor.passed(tm, z, R)        # a run of rejections: tested with this fix first
         if v is not None and v.consistent:
             self._reacquire(v, f, tm, z, H, R, sh, sv)
+            return
+        if v is not None and nis > c.gate_position_in_run * no_height:
+            # the rejections point their own ways (a burst) and this fix, grown under the
+            # gate by the covariance of the run, lies far out too: one more of them (kept
+            # in the window)
+            self._rejected(tm, nis, z)
             return
         self.record("position", tm, nis, z.size, True, z)
         self._fix_accepted(f, tm, sh, sv)
@@ -408,6 +413,11 @@ class InsAiding:
             self._adapt("position", tm, res, R[:n_pos], R_nom, slice(None, n_pos))
             if Ra is not None:
                 self._adapt("attitude", tm, res, Ra, Ra_nom, slice(n_pos, None))
+
+    def _rejected(self, tm: float, nis: float, z) -> None:
+        self.record("position", tm, nis, z.size, False, z)
+        self.stats["gnss_rejected"] += 1
+        self.flags |= _NF_GNSS_OUTLIER
 
     def _reacquire(self, v, f: GnssFix, tm: float, z, H, R, sh: float, sv: float) -> None:
         """The rejected fixes agree with each other: open the navigation
