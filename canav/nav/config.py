@@ -286,6 +286,10 @@ class NavConfig:
             raise ValueError("cov_interval, max_imu_dt and coast_limit must be positive")
         if not (self.nhc_slip_gain >= 0 and self.nhc_slip_tau >= 0):
             raise ValueError("nhc_slip_gain and nhc_slip_tau must be >= 0")
+        require(self, positive=("gate_position", "gate_position_in_run"), non_negative=("reacquire_hold",))
+        if self.gate_position_in_run > self.gate_position:
+            raise ValueError(f"gate_position_in_run: expected <= gate_position ({self.gate_position!r}),"
+                             f" got {self.gate_position_in_run!r}")
 
     @classmethod
     def from_control_point_levers(cls, imu_lever, antenna_lever, **kw) -> "NavConfig":
