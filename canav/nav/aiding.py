@@ -421,7 +421,8 @@ class InsAiding:
 
     def _reacquire(self, v, f: GnssFix, tm: float, z, H, R, sh: float, sv: float) -> None:
         """The rejected fixes agree with each other: open the navigation
-        covariance to what they show and take the fix. When the 12-state filter
+        covariance to what they show, take the fix and the drift of the rejected
+        innovations as a measurement of the velocity error. When the 12-state filter
         agrees with the fix the INS is wrong (heading opened by
         reacquire_floor.heading_ins_wrong, the 12-state filter kept); otherwise
         the fixes jumped (reacquire_floor.heading, the 12-state filter restarted,
@@ -438,6 +439,11 @@ class InsAiding:
         self.monitor.accepted()
         if not res.accepted:
             return
+        # the drift is the INS velocity's error: measured, so that the velocity the
+        # next updates linearise about is the fixes' (an INS rolling back at 1.5 m/s
+        # while the vehicle drives at 13 m/s couples heading and position backwards)
+        zv, Hv, Rv = M.velocity_from_drift(self.layout, v.rate, v.rate_std, fl.velocity)
+        self.update("shift_velocity", tm, zv, Hv, Rv, None)
         self.stats["shifts"] += 1
         if not ins_wrong:
             self.gnss_filter.reset()

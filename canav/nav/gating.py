@@ -126,7 +126,7 @@ def reacquire_covariance(P, layout, verdict, sigma_h: float, sigma_v: float, vel
     rejected fixes (canav.nav.innovation_monitor.Verdict, innovations in NED):
     position by the fitted offset now (plus the fix noise), velocity by its
     drift (plus vel_floor), heading by the angle between the INS yaw and the
-    course the fixes show (the INS velocity plus the drift; folded to 90 deg,
+    course the fixes show (the INS velocity less the drift; folded to 90 deg,
     either way of travel; plus heading_floor). docs/derivations/innovation-monitor.md,
     "Reacquisition"."""
     off, rate = verdict.offset, verdict.rate
@@ -143,13 +143,14 @@ def reacquire_covariance(P, layout, verdict, sigma_h: float, sigma_v: float, vel
 
 
 def heading_gap(vel_ned, drift, yaw: float, min_speed: float = 0.5) -> float:
-    """|yaw - course| [rad] of the velocity the fixes show (the INS velocity plus
-    the drift of the innovations, NED), folded into [0, pi/2] (forward or
-    reverse); 0 below min_speed. A heading error turns the course through the
+    """|yaw - course| [rad] of the velocity the fixes show, folded into [0, pi/2]
+    (forward or reverse); 0 below min_speed. The innovations are INS minus fix,
+    so their drift is the INS velocity's error and the fixes' velocity is the INS
+    velocity less the drift (NED). A heading error turns the course through the
     non-holonomic constraint, a velocity error alone does not: the witness is
     the INS's own yaw, not the direction of its (possibly wrong) velocity."""
-    vn = float(vel_ned[N]) + float(drift[N])
-    ve = float(vel_ned[E]) + float(drift[E])
+    vn = float(vel_ned[N]) - float(drift[N])
+    ve = float(vel_ned[E]) - float(drift[E])
     if math.hypot(vn, ve) < min_speed:
         return 0.0
     d = abs(math.remainder(float(yaw) - math.atan2(ve, vn), math.pi))    # in [0, pi/2]

@@ -87,6 +87,7 @@ class Verdict:
     scatter     RMS of the residuals around the line, in units of the fix noise
     p_direction p-value of the horizontal directions under independent uniform
                 directions (NaN when not tested)
+    rate_std    1-sigma of `rate` from the fix noise alone [m/s] (NaN: not fitted)
     """
 
     consistent: bool
@@ -98,6 +99,7 @@ class Verdict:
     rate: np.ndarray
     scatter: float
     p_direction: float = math.nan
+    rate_std: np.ndarray | None = None
 
 
 _LIMITS: dict = {}
@@ -149,10 +151,11 @@ def consistency_test(t, z, r, alpha: float, direction: bool = False, f_test: boo
     s_ref = s.mean(axis=0)                               # back to metres with the window's mean sigma
     offset = (a + b * (t[-1] - t.mean())) * s_ref
     rate = b * s_ref
+    rate_std = s_ref / math.sqrt(stt) if stt > 0.0 else np.full(d, math.nan)
     p_dir = direction_p_value(z) if direction and d >= 2 else math.nan
     by_direction = bool(p_dir < alpha)
     if n < 4:                                            # too few for the F test; the line is fitted
-        return Verdict(by_direction, math.nan, lim, n, d, offset, rate, math.nan, p_dir)
+        return Verdict(by_direction, math.nan, lim, n, d, offset, rate, math.nan, p_dir, rate_std)
     rss = float(np.sum(e * e)) / (n - 2)
     scatter = math.sqrt(rss / d)
     aa = float(a @ a)
@@ -160,7 +163,8 @@ def consistency_test(t, z, r, alpha: float, direction: bool = False, f_test: boo
         g = n * aa / rss
     else:
         g = math.inf if aa > 0.0 else 0.0                # a perfectly straight line
-    return Verdict(bool(f_test and g > lim) or by_direction, g, lim, n, d, offset, rate, scatter, p_dir)
+    return Verdict(bool(f_test and g > lim) or by_direction, g, lim, n, d, offset, rate, scatter, p_dir,
+                   rate_std)
 
 
 class InnovationMonitor:

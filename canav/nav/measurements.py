@@ -221,6 +221,33 @@ def correlated_as_white(tau: float, dt: float) -> float:
     return math.sqrt(max(1.0, tau / dt)) if dt > 0 else 1.0
 
 
+def velocity_from_drift(L: StateLayout, drift, drift_std, sigma_floor: float
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The INS velocity error shown by a run of position innovations (INS minus fix)
+    drifting at `drift` [m/s, NED; 2 components: horizontal only], the slope of their
+    line (canav.nav.innovation_monitor.Verdict.rate), as a measurement of the
+    velocity error.
+
+    R per axis: the slope's noise from the fix noise (`drift_std`, Verdict.rate_std)
+    plus, as the line also takes the INS's own acceleration error over the window,
+    sigma_floor and 10 % of the drift (docs/derivations/innovation-monitor.md,
+    "Reacquisition").
+
+    Returns
+    -------
+    z (d,) = drift, H (d, n_state) = I on the velocity block, R (d,).
+    """
+    b = np.asarray(drift, dtype=float).reshape(-1)
+    d = b.size
+    H = np.zeros((d, L.n))
+    for i in range(d):
+        H[i, L.comp("vel", i)] = 1.0
+    s = np.asarray(drift_std, dtype=float).reshape(-1) if drift_std is not None else np.zeros(d)
+    s = np.where(np.isfinite(s), s, 0.0)
+    R = s * s + sigma_floor ** 2 + (0.1 * float(np.linalg.norm(b))) ** 2
+    return b, H, R
+
+
 def nonholonomic(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b: np.ndarray, w_ie_n: np.ndarray,
                  imu_to_control_b: np.ndarray, sigma_lat: float, sigma_vert: float, slip_gain: float = 0.0):
     """Non-holonomic constraint: the control point (rear axle on the ground)

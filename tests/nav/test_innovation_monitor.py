@@ -125,6 +125,23 @@ def test_three_rejections_of_a_fast_drift_give_its_rate_and_latest_offset():
     assert v is not None and v.consistent and v.n == 3
     np.testing.assert_allclose(v.rate, drift, atol=0.3)
     np.testing.assert_allclose(v.offset, off0 + drift * 0.5, atol=0.05)
+    # the slope's sigma from the fix noise: sigma / sqrt(sum (t - mean t)^2), 0.125 s^2 here
+    np.testing.assert_allclose(v.rate_std, np.sqrt([4e-4, 4e-4, 1e-3]) / math.sqrt(0.125), rtol=1e-9)
+
+
+def test_rate_std_is_the_spread_of_the_fitted_drift():
+    """Monte Carlo: the rate of 4 innovations with white noise of the reported R
+    scatters by rate_std (2000 windows; chi-square bound on the variance ratio)."""
+    rng = np.random.default_rng(11)
+    t = np.array([0.0, 0.2, 0.4, 0.6])
+    r = np.full((4, 2), 0.02 ** 2)
+    rates = []
+    for _ in range(2000):
+        z = np.array([1.0, -0.5]) + np.outer(t, [0.3, 0.1]) + 0.02 * rng.standard_normal((4, 2))
+        v = consistency_test(t, z, r, 1e-4, direction=True)
+        rates.append(v.rate)
+    ratio = np.var(np.array(rates), axis=0, ddof=1) / v.rate_std ** 2
+    assert np.all(np.abs(ratio - 1.0) < 0.1), ratio
 
 
 def test_random_burst_is_never_taken_for_an_offset():
