@@ -96,6 +96,7 @@ class InsAiding:
         self.monitor = InnovationMonitor(cfg.innovation_monitor)   # rejected fixes: bad, or the filter wrong
         self.att_holdoff_until = -math.inf
         self.hold_until = -math.inf     # sensor states held until then (after a reacquisition)
+        self._held = self._held_after_reacquire()
         self.att_next_t = -math.inf
         self.nhc_next_t = -math.inf
         self.speed_next_t = -math.inf
@@ -279,7 +280,7 @@ class InsAiding:
         latency outside turns (docs)."""
         L, c = self.layout, self.cfg
         if t < self.hold_until:
-            return self._held_after_reacquire() or None
+            return self._held or None
         if L.latency is None or c.latency_turn_rate <= 0.0:
             return None
         i = L.comp("latency", X)

@@ -153,5 +153,4 @@ def heading_gap(vel_ned, drift, yaw: float, min_speed: float = 0.5) -> float:
     ve = float(vel_ned[E]) - float(drift[E])
     if math.hypot(vn, ve) < min_speed:
         return 0.0
-    d = abs(math.remainder(float(yaw) - math.atan2(ve, vn), math.pi))    # in [0, pi/2]
-    return d
+    return abs(math.remainder(float(yaw) - math.atan2(ve, vn), math.pi))    # in [0, pi/2]
