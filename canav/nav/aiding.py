@@ -30,8 +30,8 @@ from canav.nav.adaptive_noise import InnovationScaler
 from canav.nav.gating import fix_agrees, reacquire_covariance
 from canav.nav.input_rotation import vehicle_attitude_map
 from canav.nav.innovation_monitor import InnovationMonitor
+from canav.nav.lever_arm import antenna_velocity_in_turn
 from canav.nav.solution import NavFlag
-from canav.nav.lever_arm import cross3
 from canav.nav.state import D, E, N, X, Y, Z
 from canav.nav.strapdown import SNAP_H, SNAP_LAT, SNAP_LON, SNAP_Q, SNAP_VEL
 from canav.samples import FixMethod, GnssFix, SpeedSample
@@ -357,10 +357,12 @@ class InsAiding:
             if not self.latency_active:
                 self.latency_active = abs(float(self.mean_rate()[Z])) >= c.latency_start_turn_rate
             if self.latency_active:
-                # the antenna's velocity at tm: d(r_ant)/dt for the latency column
-                v_ant = np.array(past[SNAP_VEL]) + cbn @ cross3(self.mean_rate(), self.imu_to_antenna_b)
+                # the antenna's velocity at tm for the latency column, turning with the
+                # vehicle's turn rate (lever_arm.antenna_velocity_in_turn)
+                v_ant = antenna_velocity_in_turn(past[SNAP_VEL], cbn, self.mean_rate(), self.imu_to_antenna_b)
         z, H, R_nom = M.gnss_position(L, past[SNAP_LAT], past[SNAP_LON], past[SNAP_H], cbn, self.imu_to_antenna_b,
-                                      f.lat, f.lon, f.height, sh, sv, self.corrections.gnss_bias, v_ant)
+                                      f.lat, f.lon, f.height, sh, sv, self.corrections.gnss_bias, v_ant,
+                                      max(0.0, t_now - tm))
         R = self._scaled("position", R_nom)
         no_height = 1.0 if f.height is not None else 0.85      # about chi2(2) / chi2(3) at the same level
         gate = c.gate_position * no_height

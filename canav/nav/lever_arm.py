@@ -17,6 +17,7 @@ import numpy as np
 
 from canav.nav import attitude, earth
 from canav.nav.solution import NavSolution
+from canav.nav.state import D, E, N
 
 
 def cross3(a, b) -> np.ndarray:
@@ -37,6 +38,24 @@ def body_point_velocity(c_bn: np.ndarray, v_ned, w_eb_b, imu_to_point_b) -> np.n
     imu_to_point_b : (3,) lever arm from the IMU to the point, FRD [m].
     """
     return c_bn.T @ v_ned + cross3(w_eb_b, imu_to_point_b)
+
+
+def antenna_velocity_in_turn(v_imu_ned, c_bn: np.ndarray, w_b, imu_to_point_b) -> np.ndarray:
+    """NED velocity of a body point for the latency column: v_imu + (w_d e_D) x (C_b^n l).
+
+    The lever arm turns with the vehicle's turn rate only, w_d the vertical (NED
+    down) part of the body rate w_b; the roll and pitch rates are left out. On a
+    field they are mostly the IMU's vibration, which times a tall lever arm (a
+    tractor's antenna 3 m above the IMU) made the column noisy and correlated with
+    the attitude error of the same innovation (an errors-in-variables bias of the
+    latency estimate; docs/derivations/noise-latency-mount.md, "The latency
+    column"). The antenna's true velocity from rolling and pitching, left out, is
+    centimetres per second; times a latency error of tens of milliseconds, a
+    millimetre.
+    """
+    la = c_bn @ np.asarray(imu_to_point_b, dtype=float)
+    w_d = float(c_bn[D] @ np.asarray(w_b, dtype=float))
+    return np.asarray(v_imu_ned, dtype=float) + np.array([-w_d * la[E], w_d * la[N], 0.0])
 
 
 def point_to_imu(lat: float, lon: float, h: float, v_point_ned, c_bn: np.ndarray, w_b,

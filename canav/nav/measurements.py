@@ -62,7 +62,7 @@ def euler_jacobian(pitch: float, yaw: float) -> np.ndarray:
 def gnss_position(L: StateLayout, lat: float, lon: float, h: float, c_bn: np.ndarray,
                   imu_to_antenna_b: np.ndarray, fix_lat: float, fix_lon: float, fix_height: float | None,
                   sigma_h: float, sigma_v: float, gnss_bias=None,
-                  v_antenna: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  v_antenna: np.ndarray | None = None, age: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The antenna position measured by GNSS (eq. 34, position rows).
 
     z = r_ant(INS) - (r_GNSS - b_r) = dr + [(C l) x] phi - b_r - v_ant dtau - C [l x] mu
@@ -74,6 +74,12 @@ def gnss_position(L: StateLayout, lat: float, lon: float, h: float, c_bn: np.nda
     measured in vehicle axes, the true point r + C (I - [mu x]) l, the columns
     -(C [l x]) of (pitch, yaw).
 
+    Age: the fix is of the past (the INS is looked up in its history at the fix's
+    time) while the error state is the filter's now, `age` seconds later. Over that
+    time the position error grows by the velocity error, dr(fix) = dr - dv age,
+    so the velocity columns are -age I (docs/derivations/noise-latency-mount.md,
+    "The fix's age"); the attitude terms of dv over 0.1-0.5 s are second order.
+
     Parameters
     ----------
     L : the error-state layout.
@@ -84,6 +90,7 @@ def gnss_position(L: StateLayout, lat: float, lon: float, h: float, c_bn: np.nda
     sigma_h, sigma_v : the fix's 1-sigma, horizontal and vertical [m].
     gnss_bias : the estimated time-correlated GNSS error b_r (NED, with L.gnss_bias).
     v_antenna : NED velocity of the antenna at the fix's time [m/s] (the latency column).
+    age : the filter's time minus the fix's time [s] (>= 0).
 
     Returns
     -------
@@ -99,6 +106,8 @@ def gnss_position(L: StateLayout, lat: float, lon: float, h: float, c_bn: np.nda
     H = np.zeros((3, L.n))
     H[:, L.att] = skew(la)
     H[:, L.pos] = np.eye(3)
+    if age > 0.0:
+        H[:, L.vel] = -age * np.eye(3)
     if L.gnss_bias is not None:
         H[:, L.gnss_bias] = -np.eye(3)
     if L.latency is not None and v_antenna is not None:

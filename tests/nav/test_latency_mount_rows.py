@@ -9,6 +9,7 @@ import pytest
 
 from canav.nav import attitude, earth
 from canav.nav import measurements as M
+from canav.nav.lever_arm import antenna_velocity_in_turn
 from canav.nav.measurements import mount_velocity_columns
 from canav.nav.state import ins_layout_for
 
@@ -68,6 +69,45 @@ def test_latency_column_is_minus_the_antenna_velocity():
     _, c = _trajectory(t_rx - tau)
     H = h_position(LAY, c, lever, v_ant)
     np.testing.assert_allclose(H[:, LAT0], num, rtol=1e-6, atol=1e-9)
+
+
+def _level_turn(t):
+    """A level vehicle turning at a varying rate: IMU position (NED, m), C_b^n, body rate."""
+    yaw = 0.3 + 0.25 * t + 0.02 * t * t
+    r = np.array([3.0 * t + 0.4 * t * t, 6.0 * math.sin(0.8 * t), 0.0])
+    return r, attitude.euler_to_dcm(0.0, 0.0, yaw), np.array([0.0, 0.0, 0.25 + 0.04 * t])
+
+
+def test_latency_column_velocity_of_a_level_turn_is_the_antennas():
+    lever = np.array([1.5, 0.3, -3.0])
+    t, h = 4.0, 1e-6
+
+    def ant(t):
+        r, c, _ = _level_turn(t)
+        return r + c @ lever
+
+    r, c, w = _level_turn(t)
+    v_imu = (_level_turn(t + h)[0] - _level_turn(t - h)[0]) / (2 * h)
+    v_ant = (ant(t + h) - ant(t - h)) / (2 * h)       # by its own finite difference
+    np.testing.assert_allclose(antenna_velocity_in_turn(v_imu, c, w, lever), v_ant, atol=1e-6)
+
+
+@pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.7), (0.1, -0.08, 2.1)])
+def test_latency_column_velocity_leaves_the_roll_and_pitch_rates_out(rpy):
+    """The vibration on the roll and pitch gyros times the tall lever arm is noise
+    correlated with the attitude error: only the turn about the vertical enters."""
+    lever = np.array([1.5, 0.3, -3.0])
+    c = attitude.euler_to_dcm(*rpy)
+    v = np.array([2.0, -0.5, 0.1])
+    w_turn = c.T @ np.array([0.0, 0.0, 0.3])          # a turn about the local vertical
+    base = antenna_velocity_in_turn(v, c, w_turn, lever)
+    np.testing.assert_allclose(base, v + c @ np.cross(w_turn, lever), atol=1e-12)
+    for k in range(2):                                # body rates about the horizontal axes
+        e = np.zeros(3)
+        e[k] = 0.05
+        w = w_turn + c.T @ e
+        np.testing.assert_allclose(antenna_velocity_in_turn(v, c, w, lever), base, atol=1e-12)
+        assert np.linalg.norm(v + c @ np.cross(w, lever) - base) > 0.1   # 3 m x 0.05 rad/s
 
 
 @pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.0), (0.05, -0.08, 2.1), (-0.2, 0.15, -1.0)])

@@ -86,6 +86,30 @@ def test_gnss_position_rows(euler, with_height):
     np.testing.assert_array_equal(R, [0.02 ** 2, 0.02 ** 2, 0.04 ** 2][:m])
 
 
+@pytest.mark.parametrize("age", [0.0, 0.12, 0.4])
+def test_gnss_position_rows_of_a_past_fix(age):
+    """The error state is the filter's at t; the fix is of t - age, where the INS
+    was at its state now moved back by its own (erroneous) velocity: a constant
+    velocity error dv over the age leaves dr - dv age at the fix."""
+    tr = Truth(ATTITUDES[1])
+    b_true = np.array([0.01, -0.02, 0.03])
+    back = -tr.v * age                                # the IMU at t - age, NED offset from now
+    ant = earth.offset_geodetic(*earth.offset_geodetic(LAT, LON, HGT, back), tr.c @ IMU_TO_ANTENNA)
+    fix = earth.offset_geodetic(*ant, b_true)
+
+    def z_of(x):
+        c_hat, v_hat, (lat, lon, h), _ = tr.computed(x)
+        past = earth.offset_geodetic(lat, lon, h, -v_hat * age)
+        return M.gnss_position(L, *past, c_hat, IMU_TO_ANTENNA, *fix, 0.02, 0.04, b_true - x[L.gnss_bias],
+                               None, age)[0]
+
+    z, H, _ = M.gnss_position(L, *earth.offset_geodetic(LAT, LON, HGT, back), tr.c, IMU_TO_ANTENNA, *fix,
+                              0.02, 0.04, b_true, None, age)
+    np.testing.assert_allclose(z, 0.0, atol=1e-6)
+    np.testing.assert_allclose(_jacobian(z_of, att=1e-4, pos=1.0, gnss_bias=0.1, vel=1e-2), H, atol=1e-6, rtol=1e-5)
+    np.testing.assert_allclose(H[:, L.vel], -age * np.eye(3), atol=1e-12)
+
+
 @pytest.mark.parametrize("euler", ATTITUDES)
 def test_pitch_heading_rows(euler):
     tr = Truth(euler)
