@@ -286,7 +286,19 @@ class InsAiding:
         i = L.comp("latency", X)
         if self.kf.P[i, i] <= c.latency_free_std ** 2:
             return None
-        return None if abs(float(self.mean_rate()[Z])) >= c.latency_turn_rate else [i]
+        return None if abs(self.turn_rate(t)) >= c.latency_turn_rate else [i]
+
+    def turn_rate(self, t: float) -> float:
+        """The INS heading's mean rate of change over the latency_turn_window before t
+        [rad/s] (from the state history; the mean gyro rate where the history does not
+        reach back so far)."""
+        w = self.cfg.latency_turn_window
+        a, b = self.history.at(t - w), self.history.at(t)
+        if a is None or b is None:
+            return float(self.mean_rate()[Z])
+        yaw0 = attitude.dcm_to_euler(attitude.quat_to_dcm(np.array(a[SNAP_Q])))[Z]
+        yaw1 = attitude.dcm_to_euler(attitude.quat_to_dcm(np.array(b[SNAP_Q])))[Z]
+        return attitude.wrap_pi(yaw1 - yaw0) / w
 
     def _held_after_reacquire(self) -> list[int]:
         """Indices of the states beyond attitude, velocity and position. Right after a

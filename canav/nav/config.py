@@ -138,6 +138,11 @@ class NavConfig:
     # ends inconsistent at the low rates (15 % / 55 % of epochs inside 3 sigma);
     # as a consider state 100 % on every seed (docs/derivations/noise-latency-mount.md)
     latency_turn_rate: float = 3.0 * _DEG   # rad/s
+    # the turn rate that test reads is the INS heading's change over this window (from
+    # the state history, so at most history_length): a momentary mean gyro rate of a
+    # vibrating IMU, or one bad sample, passed 3 deg/s on a straight and let the
+    # straight's along-track offset into the latency (docs, "A turn is a turn of the heading")
+    latency_turn_window: float = 1.0        # s
     latency_free_std: float = 0.0           # s, > 0: once the turns have brought its sigma below
                                             # this it is estimated from every measurement
     # > 0: the latency column is left out of the measurements until the vehicle first
@@ -286,7 +291,11 @@ class NavConfig:
             raise ValueError("cov_interval, max_imu_dt and coast_limit must be positive")
         if not (self.nhc_slip_gain >= 0 and self.nhc_slip_tau >= 0):
             raise ValueError("nhc_slip_gain and nhc_slip_tau must be >= 0")
-        require(self, positive=("gate_position", "gate_position_in_run"), non_negative=("reacquire_hold",))
+        require(self, positive=("gate_position", "gate_position_in_run", "latency_turn_window"),
+                non_negative=("reacquire_hold",))
+        if self.latency_turn_window > self.history_length:
+            raise ValueError(f"latency_turn_window: expected <= history_length ({self.history_length!r} s),"
+                             f" got {self.latency_turn_window!r}")
         if self.gate_position_in_run > self.gate_position:
             raise ValueError(f"gate_position_in_run: expected <= gate_position ({self.gate_position!r}),"
                              f" got {self.gate_position_in_run!r}")

@@ -7,7 +7,7 @@ The figures that canav does not reach yet are strict xfails with the figure
 measured on this run in the reason: one that starts to pass fails the suite
 (XPASS, strict) and is then flipped to a plain test. main's navigator before the
 issue-10 work (1195944) failed 25 of these 31 figures (docs/simulation.md has its
-table); the issue-10 navigator fails 7 (below)."""
+table); the issue-10 navigator fails 8 (below)."""
 
 from __future__ import annotations
 
@@ -64,21 +64,28 @@ FIGURES = [
 
 # the figures of this run not reached yet (canav evaluate-real --short --seeds 1, defaults)
 MEASURED = {
-    "HEAD_STD": "0.291 deg (the aliased vibration integrates as white gyro noise: the ideal observer's "
+    "HEAD_STD": "0.281 deg (the aliased vibration integrates as white gyro noise: the ideal observer's "
                 "lower bound with the world's low-frequency gyro density is 0.149 deg on seed 1, 0.17-0.19 on "
                 "seeds 2-3, python -m canav.eval.world_bound)",
-    "ALONG": ("-4.2 cm (the latency error times the speed: 10 cm on the first straight, where the latency is "
-              "not estimated before the first turn; 17.4 ms after it)"),
-    "LAT": ("17.4 ms off a 34 ms latency floor after 2 min, reported sigma 15.7 ms; no estimator's "
+    "ALONG": ("-4.0 cm (the latency error times the speed: 10 cm on the first straight, where the latency is "
+              "not estimated before the first turn; 8.6 ms after it)"),
+    "LAT": ("8.6 ms off a 39 ms mean latency after 2 min, reported sigma 16.6 ms; no estimator's "
             "sigma can be below 6.2 ms on this run (canav.eval.latency_bound)"),
     "R_GAP": "3.0 m (4 gaps, largest 6.3 m; the ideal observer's lower bound with the world's aliased "
              "vibration is 2.8 m on seed 1, 3.8-4.0 m on seeds 2-3, python -m canav.eval.world_bound)",
-    "BURST": ("8.6 cm: the INS coasting through the 2 s burst (every outlier rejected, no shift taken); "
+    "R_MEAN": ("8.3 cm: the latency error times the road's speed; 4.7 cm while the turn test read the momentary "
+               "mean gyro rate, whose vibration-driven crossings of 3 deg/s on the straights estimated the "
+               "latency there (noise-latency-mount.md, 'A turn is a turn of the heading'); 10 seeds: 18.2 cm"),
+    "BURST": ("9.1 cm: the INS coasting through the 2 s burst (every outlier rejected, no shift taken); "
               "the ideal observer's median |e| after 2 s without fixes is 5.6 cm on seed 1 "
               "(python -m canav.eval.world_bound); 4.5 cm before the consider update's conditioned gain"),
-    "P_P95": ("11.0 cm (mean 5.0 cm, max 12.9 cm); the same run without faults 9.4 cm: the error is the "
+    "P_P95": ("10.4 cm (mean 4.5 cm, max 12.9 cm); the same run without faults 10.4 cm: the error is the "
               "fault-free along-track (latency) error of the first straight, not the faults' (413 of 415 "
               "corrupted frames refused)"),
+    "F_P95": ("10.4 cm (mean 3.8 cm, max 12.6 cm); the same run without faults 10.4 cm: the first straight's "
+              "latency error, as P_P95. It passed while the turn test read the momentary mean gyro rate: the "
+              "foreign frames' and the vibration's crossings of 3 deg/s then estimated the latency on the "
+              "straight (22.5 cm after abb6833); 10 seeds: 30.4 cm"),
 }
 
 

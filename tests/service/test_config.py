@@ -49,6 +49,8 @@ def test_example_documents_every_key():
     ({"navigation": {"gnss_filter": {"jerk_rate_psd_h": 0.0}}}, "navigation.gnss_filter.jerk_rate_psd_h", "> 0"),
     ({"navigation": {"reacquire_hold": -1.0}}, "navigation.reacquire_hold", ">= 0"),
     ({"navigation": {"gate_position_in_run": 30.0}}, "navigation.gate_position_in_run", "<= gate_position"),
+    ({"navigation": {"latency_turn_window": 0.0}}, "navigation.latency_turn_window", "> 0"),
+    ({"navigation": {"latency_turn_window": 2.0}}, "navigation.latency_turn_window", "<= history_length"),
     ([1, 2], "", "mapping"),
 ])
 def test_errors_name_the_key_path(doc, path, words):
