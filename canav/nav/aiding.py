@@ -353,6 +353,8 @@ class InsAiding:
         tm = float(f.t_meas)
         self.flush_covariance()
         past = self.history.at(tm)
+        # the error state is the INS's now (the history's last time): the fix is that much older
+        age = max(0.0, self.history.span[1] - tm) if past is not None else 0.0
         if past is None:
             if t_now - tm > 1e-6:
                 lo, hi = self.history.span
@@ -373,8 +375,7 @@ class InsAiding:
                 # vehicle's turn rate (lever_arm.antenna_velocity_in_turn)
                 v_ant = antenna_velocity_in_turn(past[SNAP_VEL], cbn, self.mean_rate(), self.imu_to_antenna_b)
         z, H, R_nom = M.gnss_position(L, past[SNAP_LAT], past[SNAP_LON], past[SNAP_H], cbn, self.imu_to_antenna_b,
-                                      f.lat, f.lon, f.height, sh, sv, self.corrections.gnss_bias, v_ant,
-                                      max(0.0, t_now - tm))
+                                      f.lat, f.lon, f.height, sh, sv, self.corrections.gnss_bias, v_ant, age)
         R = self._scaled("position", R_nom)
         no_height = 1.0 if f.height is not None else 0.85      # about chi2(2) / chi2(3) at the same level
         gate = c.gate_position * no_height
