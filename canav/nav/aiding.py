@@ -296,9 +296,7 @@ class InsAiding:
         a, b = self.history.at(t - w), self.history.at(t)
         if a is None or b is None:
             return float(self.mean_rate()[Z])
-        yaw0 = attitude.dcm_to_euler(attitude.quat_to_dcm(np.array(a[SNAP_Q])))[Z]
-        yaw1 = attitude.dcm_to_euler(attitude.quat_to_dcm(np.array(b[SNAP_Q])))[Z]
-        return attitude.wrap_pi(yaw1 - yaw0) / w
+        return attitude.wrap_pi(attitude.quat_to_euler(b[SNAP_Q])[Z] - attitude.quat_to_euler(a[SNAP_Q])[Z]) / w
 
     def _held_after_reacquire(self) -> list[int]:
         """Indices of the states beyond attitude, velocity and position. Right after a
