@@ -41,10 +41,10 @@ from canav.eval.evaluate import parse_seeds
 STATIONARY_SIGMA = 1e-3       # m/s, the zero-velocity pseudo-measurement while standing (optimistic)
 
 
-def latency_sigma(t_fix: np.ndarray, v_ant: np.ndarray, sigma_white: float, sigma_gm: float, tau_gm: float,
-                  accel_density: float, sigma0: float, stationary: np.ndarray | None = None,
-                  p0: float = 10.0, u0: float = 1.0) -> np.ndarray:
-    """Latency sigma [s] after each fix of the linear-Gaussian model above.
+def ideal_covariances(t_fix: np.ndarray, v_ant: np.ndarray, sigma_white: float, sigma_gm: float, tau_gm: float,
+                      accel_density: float, sigma0: float, stationary: np.ndarray | None = None,
+                      p0: float = 10.0, u0: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior covariances of the linear-Gaussian model above after each fix.
 
     Parameters
     ----------
@@ -59,7 +59,9 @@ def latency_sigma(t_fix: np.ndarray, v_ant: np.ndarray, sigma_white: float, sigm
 
     Returns
     -------
-    (n,) the latency's posterior sigma after each fix.
+    tau_sigma : (n,) the latency's posterior sigma after each fix [s].
+    pos_cov : (n, 2, 2) the posterior covariance of the horizontal position error (N, E) [m^2]:
+        the error of the position itself, since the INS's position is known.
     """
     t_fix = np.asarray(t_fix, dtype=float)
     v_ant = np.asarray(v_ant, dtype=float)
@@ -67,6 +69,7 @@ def latency_sigma(t_fix: np.ndarray, v_ant: np.ndarray, sigma_white: float, sigm
     # state: [pN, uN, bN, pE, uE, bE, tau] (b rows kept, at zero variance without GM)
     P = np.diag([p0**2, u0**2, sigma_gm**2, p0**2, u0**2, sigma_gm**2, sigma0**2])
     out = np.empty(len(t_fix))
+    pos = np.empty((len(t_fix), 2, 2))
     q2 = accel_density**2
     for k, t in enumerate(t_fix):
         if k > 0:
@@ -100,12 +103,36 @@ def latency_sigma(t_fix: np.ndarray, v_ant: np.ndarray, sigma_white: float, sigm
         P = IKH @ P @ IKH.T + K @ np.diag(r) @ K.T
         P = 0.5 * (P + P.T)
         out[k] = math.sqrt(max(P[6, 6], 0.0))
-    return out
+        pos[k] = P[np.ix_((0, 3), (0, 3))]
+    return out, pos
 
 
-def run_bound(run, t_after: float = 120.0, sigma0: float | None = None) -> float:
-    """The bound on a simulated run at t_after s after the start of motion (the
-    first pass), with the world's true noise and the navigator's latency prior."""
+def latency_sigma(t_fix: np.ndarray, v_ant: np.ndarray, sigma_white: float, sigma_gm: float, tau_gm: float,
+                  accel_density: float, sigma0: float, stationary: np.ndarray | None = None,
+                  p0: float = 10.0, u0: float = 1.0) -> np.ndarray:
+    """Latency sigma [s] after each fix of the linear-Gaussian model above
+    (`ideal_covariances`, whose parameters it takes)."""
+    return ideal_covariances(t_fix, v_ant, sigma_white, sigma_gm, tau_gm, accel_density, sigma0, stationary,
+                             p0, u0)[0]
+
+
+def within_probability(cov: np.ndarray, r: float, n_angles: int = 256) -> np.ndarray:
+    """P(|e| <= r) for e ~ N(0, cov), cov (n, 2, 2) [m^2]: for each epoch, the largest
+    probability ANY estimator has of a horizontal error within r (Anderson's
+    inequality: a centred Gaussian posterior puts the most mass in a centred ball).
+
+    With e = (sqrt(l1) z1, sqrt(l2) z2), z = rho (cos t, sin t), rho^2 ~ chi2(2)
+    independent of t ~ U(0, 2 pi): P = E_t[1 - exp(-r^2 / (2 q(t)))],
+    q(t) = l1 cos^2 t + l2 sin^2 t (a periodic integrand: the trapezoid rule).
+    """
+    lam = np.maximum(np.linalg.eigvalsh(np.asarray(cov, dtype=float)), 1e-30)    # (n, 2)
+    t = 2.0 * math.pi * np.arange(n_angles) / n_angles
+    q = lam[:, :1] * np.cos(t)[None, :] ** 2 + lam[:, 1:] * np.sin(t)[None, :] ** 2
+    return np.mean(1.0 - np.exp(-r * r / (2.0 * q)), axis=1)
+
+
+def _run_model(run, sigma0: float | None):
+    """The linear-Gaussian model's inputs on a simulated run, with the world's true noise."""
     from canav.nav.config import NavConfig
     g = run.gnss_truth
     tm = np.asarray(g["t_meas"], dtype=float)
@@ -120,9 +147,38 @@ def run_bound(run, t_after: float = 120.0, sigma0: float | None = None) -> float
         white, gm, tau = gc.white_std, gc.correlated_std, gc.correlated_tau
     q = run.imu_config.accel_noise_density if run.imu_config is not None else run.config.imu.accel_noise_density
     s0 = NavConfig().latency_init_std if sigma0 is None else sigma0
-    sig = latency_sigma(tm, v, white, gm, tau, q, s0, still)
+    return tm, ideal_covariances(tm, v, white, gm, tau, q, s0, still)
+
+
+def run_bound(run, t_after: float = 120.0, sigma0: float | None = None) -> float:
+    """The bound on a simulated run at t_after s after the start of motion (the
+    first pass), with the world's true noise and the navigator's latency prior."""
+    tm, (sig, _) = _run_model(run, sigma0)
     k = int(np.searchsorted(tm, run.pass_times[0][0] + t_after))
     return float(sig[min(k, len(sig) - 1)])
+
+
+def share_bound(run, t_eval: np.ndarray, r: float = 0.05, sigma0: float | None = None) -> np.ndarray:
+    """Per evaluated epoch t_eval (s, with fixes), the largest probability any
+    estimator has of a horizontal position error within r [m]: the model's
+    posterior after the last fix at or before the epoch (its prediction to the
+    epoch only adds noise, so this is an upper bound). Its mean over the epochs
+    bounds the expected share of epochs within r (linearity of expectation): a
+    p95 <= r target is out of reach in expectation where the mean is below 0.95."""
+    tm, (_, pos) = _run_model(run, sigma0)
+    p = within_probability(pos, r)
+    k = np.searchsorted(tm, np.asarray(t_eval, dtype=float), side="right") - 1
+    return np.where(k >= 0, p[np.clip(k, 0, len(p) - 1)], 0.0)
+
+
+def navigating_fix_times(run) -> np.ndarray:
+    """The fix times from the first at which the vehicle moves at the aligner's
+    min_heading_speed (where canav's INS starts and the evaluation begins) on."""
+    from canav.nav.alignment import AlignmentConfig
+    tm = np.asarray(run.gnss_truth["t_meas"], dtype=float)
+    T = run.truth
+    fast = np.nonzero(np.interp(tm, T.t, np.abs(T.speed)) >= AlignmentConfig().min_heading_speed)[0]
+    return tm[fast[0]:] if len(fast) else tm[:0]
 
 
 def main(argv=None) -> int:
@@ -131,16 +187,28 @@ def main(argv=None) -> int:
     p.add_argument("--case", default="tractor")
     p.add_argument("--full", action="store_true", help="the full scenario, not the short (CI) form")
     p.add_argument("--after", type=float, default=120.0, help="s after the start of motion")
+    p.add_argument("--within", type=float, default=0.05, metavar="R",
+                   help="radius [m] of the share bound (issue 10's fault cases: p95 <= 5 cm)")
+    p.add_argument("--prior", type=float, default=None, metavar="S",
+                   help="prior sigma of the latency [s] (default: the navigator's latency_init_std)")
     a = p.parse_args(argv)
     from canav.eval.realworld import _scenario
     from canav.sim.scenario import simulate
+    shares = []
     for seed in parse_seeds(a.seeds):
         run = simulate(_scenario(a.case, seed, not a.full))
-        b = run_bound(run, a.after)
+        b = run_bound(run, a.after, a.prior)
+        sh = share_bound(run, navigating_fix_times(run), a.within, a.prior)
+        shares.append(sh)
         w = run.world
         print(f"{a.case} seed {seed}: latency {1e3 * w.latency:.0f} ms, GNSS {w.gnss_rate:g} Hz: "
               f"latency sigma bound after {a.after:g} s of driving {1e3 * b:.1f} ms (target 5 ms: "
-              f"{'reachable' if b <= 5e-3 else 'NOT reachable by any estimator'})")
+              f"{'reachable' if b <= 5e-3 else 'NOT reachable by any estimator'}); "
+              f"share of epochs within {100 * a.within:g} cm any estimator can expect <= {100 * np.mean(sh):.1f} %")
+    pooled = float(np.mean(np.concatenate(shares))) if shares else math.nan
+    print(f"pooled over the seeds: share within {100 * a.within:g} cm <= {100 * pooled:.1f} % "
+          f"(a pooled p95 <= {100 * a.within:g} cm needs 95 %: "
+          f"{'possible' if pooled >= 0.95 else 'out of reach in expectation for any estimator'})")
     return 0
 
 

@@ -97,6 +97,7 @@ LATENCY_ATTRS = ("gnss_latency",)         # the navigator's latency estimate [s]
 PAPER_REFERENCE = {"xtrack_std_cm": 0.89, "heading_std_deg": 0.085}
 CASES = ("tractor", "road", "burst", "step", "imu-payload", "foreign-id", "paper")
 FAULT_FRACTION = 0.01
+FAULT_P95 = 0.05          # m, the fault cases' horizontal error p95 target with RTK
 NEES_ABOVE_MAX = 0.05
 
 
@@ -460,7 +461,9 @@ def task(args) -> tuple:
                "foreign": sum(pr.decoder_stats.get("foreign", {}).values())
                if isinstance(pr.decoder_stats.get("foreign"), dict) else None,
                "imu_bad": pr.nav_stats.get("imu_bad"), "imu_bridged": pr.nav_stats.get("imu_bridged"),
-               "cons": consistency(pr, e.gnss_mask)}
+               "cons": consistency(pr, e.gnss_mask),
+               # any estimator's chance of |e| <= 5 cm at each of these epochs (canav.eval.latency_bound)
+               "within_bound": latency_bound.share_bound(run, e.t[e.gnss_mask], FAULT_P95)}
     elif case == "road":
         pr = pipeline_run(simulate(_scenario("road", seed, short)))
         e = pr.errs
@@ -620,9 +623,17 @@ def figures(by_case: dict[str, list], seeds_of: dict[str, list]) -> list[Check]:
         h = M.error_stats(_pool(R, "horizontal"))
         what = "1 % random IMU payloads" if c == "imu-payload" else "1 % frames with another sensor's identifier"
         h0 = M.error_stats(_pool(R, "horizontal_clean")) if all("horizontal_clean" in r for r in R) else None
-        out += [Check(c, f"{what}: horizontal error p95 with RTK", h.p95 * 100, "<=", 5.0, "cm",
+        out += [Check(c, f"{what}: horizontal error p95 with RTK", h.p95 * 100, "<=", FAULT_P95 * 100, "cm",
                       f"mean {h.mean * 100:.3g} cm, max {h.max_abs * 100:.4g} cm; per seed "
                       + " ".join(f"{si}:{np.percentile(r['horizontal'], 95) * 100:.3g}" for si, r in zip(s, R)))]
+        if all("within_bound" in r for r in R):
+            wb = _pool(R, "within_bound")
+            out += [Check(c, f"share of these epochs within {FAULT_P95 * 100:g} cm: any estimator's expectation <=",
+                          100 * float(np.mean(wb)), "info", None, "%",
+                          "canav.eval.latency_bound (the latency unknown before the first turn); the p95 target "
+                          f"needs 95 %; canav's share {100 * float(np.mean(_pool(R, 'horizontal') <= FAULT_P95)):.1f}"
+                          " %; per seed " + " ".join(f"{si}:{100 * float(np.mean(r['within_bound'])):.1f}"
+                                                     for si, r in zip(s, R)))]
         if h0 is not None:
             a0 = M.error_stats(_pool(R, "along_clean"))
             out += [Check(c, "the same runs without the faults: horizontal error p95 with RTK", h0.p95 * 100,

@@ -81,9 +81,12 @@ MEASURED = {
               "(python -m canav.eval.world_bound); 4.5 cm before the consider update's conditioned gain"),
     "P_P95": ("10.4 cm (mean 4.5 cm, max 12.9 cm); the same run without faults 10.4 cm: the error is the "
               "fault-free along-track (latency) error of the first straight, not the faults' (413 of 415 "
-              "corrupted frames refused)"),
+              "corrupted frames refused). Beyond the information: with the latency unknown before the first "
+              "turn, any estimator's expected share of these epochs within 5 cm is <= 82.1 % (canav 71.2 %), "
+              "95 % needed; 10 seeds <= 80.4 % (python -m canav.eval.latency_bound --full --seeds 1-10)"),
     "F_P95": ("10.4 cm (mean 3.8 cm, max 12.6 cm); the same run without faults 10.4 cm: the first straight's "
-              "latency error, as P_P95. It passed while the turn test read the momentary mean gyro rate: the "
+              "latency error, as P_P95; any estimator's expected share within 5 cm is <= 82.1 % (canav "
+              "71.8 %), 95 % needed. It passed while the turn test read the momentary mean gyro rate: the "
               "foreign frames' and the vibration's crossings of 3 deg/s then estimated the latency on the "
               "straight (22.5 cm after abb6833); 10 seeds: 30.4 cm"),
 }

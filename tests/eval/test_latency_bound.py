@@ -6,7 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from canav.eval.latency_bound import latency_sigma
+from canav.eval.latency_bound import (
+    ideal_covariances,
+    latency_sigma,
+    within_probability,
+)
 
 
 def _fixes(n=200, speed=3.0, rate=10.0):
@@ -44,3 +48,36 @@ def test_more_noise_never_lowers_the_bound():
     assert latency_sigma(t, v, 0.005, 0.01, 60.0, 0.02, 0.1)[-1] > base
     assert latency_sigma(t, v, 0.005, 0.02, 60.0, 0.005, 0.1)[-1] > base
     assert latency_sigma(t, v, 0.01, 0.01, 60.0, 0.005, 0.1)[-1] > base
+
+
+def test_position_before_the_turn_carries_the_unknown_latency():
+    # error-free INS, no GM, the offset unknown, constant velocity v north for n fixes:
+    # z_i = p - v tau + e_i with tau ~ N(0, s0^2) and nothing else to learn it from, so the
+    # position's posterior variance is sigma^2 / n + v^2 s0^2 north and sigma^2 / n east
+    t, v = _fixes()
+    s, s0, n = 0.01, 0.1, len(t) // 2
+    _, pos = ideal_covariances(t, v, s, 0.0, 60.0, 0.0, s0, p0=1e4, u0=1e-9)
+    assert pos[n - 1, 0, 0] == pytest.approx(s**2 / n + v[0, 0] ** 2 * s0**2, rel=1e-3)
+    assert pos[n - 1, 1, 1] == pytest.approx(s**2 / n, rel=1e-3)
+    # after the turn the velocity spread tells tau: the north variance drops by orders of magnitude
+    assert pos[-1, 0, 0] < 0.01 * pos[n - 1, 0, 0]
+
+
+def test_within_probability_of_known_distributions():
+    r = 0.05
+    # isotropic: |e|^2 / sigma^2 ~ chi2(2), P = 1 - exp(-r^2 / 2 sigma^2)
+    for sig in (0.01, 0.03, 0.1):
+        p = within_probability(np.array([np.eye(2) * sig**2]), r)[0]
+        assert p == pytest.approx(1.0 - math.exp(-r * r / (2 * sig * sig)), rel=1e-9)
+    # one axis only: P = erf(r / (sigma sqrt 2))
+    sig = 0.04
+    p = within_probability(np.array([np.diag([sig**2, 1e-16])]), r)[0]
+    assert p == pytest.approx(math.erf(r / (sig * math.sqrt(2.0))), abs=2e-3)
+    # a rotated anisotropic covariance against a Monte Carlo count
+    rng = np.random.default_rng(5)
+    c, s = math.cos(0.7), math.sin(0.7)
+    R = np.array([[c, -s], [s, c]])
+    cov = R @ np.diag([0.05**2, 0.015**2]) @ R.T
+    e = rng.multivariate_normal(np.zeros(2), cov, size=200_000)
+    mc = np.mean(np.hypot(e[:, 0], e[:, 1]) <= r)
+    assert within_probability(cov[None], r)[0] == pytest.approx(mc, abs=4e-3)
