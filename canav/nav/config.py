@@ -179,12 +179,16 @@ class NavConfig:
     # innovations (adaptive_noise.ProcessNoiseScaler): their lag-one autocorrelation
     # above q_adapt_rho_high (too little gain: the IMU noisier than its Q, e.g. engine
     # vibration aliased near DC) raises the IMU's white-noise power by q_adapt_step
-    # every 5 s, below q_adapt_rho_low lowers it, within [1, q_adapt_max_scale]
+    # every 5 s, below q_adapt_rho_low lowers it, within [1, q_adapt_max_scale]. The
+    # ceiling bounds what a fault can do (x1.25 per 5 s: 135 s to reach it); it is not a
+    # model of the vibration: at 25 the road's aliased-vibration seeds stayed there, their
+    # covariance too small in the GNSS gaps (inside 3 sigma 94 %; docs/derivations/
+    # noise-latency-mount.md, "The ceiling")
     q_adapt: bool = True
     q_adapt_rho_high: float = 0.5
     q_adapt_rho_low: float = 0.25
     q_adapt_step: float = 1.25
-    q_adapt_max_scale: float = 25.0
+    q_adapt_max_scale: float = 400.0
 
     imu: ImuNoiseConfig = field(default_factory=ImuNoiseConfig)
     init: InitialUncertainty = field(default_factory=InitialUncertainty)
