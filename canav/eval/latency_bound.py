@@ -26,6 +26,13 @@ unknowns and more noise (vibration, biases, scale errors, attitude, the velocity
 itself estimated), each of which can only raise it. So no estimator with the
 same prior gets its latency sigma below this on the run
 (docs/derivations/noise-latency-mount.md, "Latency: the information bound").
+
+The same model's position covariance bounds the position error of any estimator
+(`share_bound`, Anderson's inequality): the expected share of epochs within r, and so
+whether a p95 <= r target is reachable at all (issue 10's fault cases: 5 cm;
+noise-latency-mount.md, "The first straight: what any estimator's position can be").
+
+    python -m canav.eval.latency_bound --full --seeds 1-10 [--within 0.05] [--prior 0.0375]
 """
 
 from __future__ import annotations
@@ -184,7 +191,8 @@ def navigating_fix_times(run) -> np.ndarray:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m canav.eval.latency_bound", description=__doc__.split("\n\n")[0])
     p.add_argument("--seeds", default="1-3")
-    p.add_argument("--case", default="tractor")
+    p.add_argument("--case", default="tractor", choices=("tractor", "road"),
+                   help="the mismatched world's profile (canav evaluate-real's cases)")
     p.add_argument("--full", action="store_true", help="the full scenario, not the short (CI) form")
     p.add_argument("--after", type=float, default=120.0, help="s after the start of motion")
     p.add_argument("--within", type=float, default=0.05, metavar="R",
@@ -194,8 +202,15 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     from canav.eval.realworld import _scenario
     from canav.sim.scenario import simulate
+    try:
+        seeds = parse_seeds(a.seeds)
+    except ValueError as exc:
+        p.exit(2, f"{p.prog}: --seeds {a.seeds!r}: {exc}\n")
+    for name, val in (("--within", a.within), ("--prior", a.prior)):
+        if val is not None and not (math.isfinite(val) and val > 0.0):
+            p.exit(2, f"{p.prog}: {name} {val!r}: expected a positive number\n")
     shares = []
-    for seed in parse_seeds(a.seeds):
+    for seed in seeds:
         run = simulate(_scenario(a.case, seed, not a.full))
         b = run_bound(run, a.after, a.prior)
         sh = share_bound(run, navigating_fix_times(run), a.within, a.prior)

@@ -81,3 +81,13 @@ def test_within_probability_of_known_distributions():
     e = rng.multivariate_normal(np.zeros(2), cov, size=200_000)
     mc = np.mean(np.hypot(e[:, 0], e[:, 1]) <= r)
     assert within_probability(cov[None], r)[0] == pytest.approx(mc, abs=4e-3)
+
+
+@pytest.mark.parametrize("argv", [["--seeds", "x"], ["--within", "-1"], ["--prior", "nan"]])
+def test_a_bad_argument_gets_one_line(argv, capsys):
+    from canav.eval.latency_bound import main
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and argv[0] in err and "Traceback" not in err
