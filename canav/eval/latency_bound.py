@@ -157,12 +157,25 @@ def _run_model(run, sigma0: float | None):
     return tm, ideal_covariances(tm, v, white, gm, tau, q, s0, still)
 
 
+def sigma_after(run, tm: np.ndarray, tau_sigma: np.ndarray, t_after: float) -> float:
+    """The latency sigma of the model (`_run_model`) t_after s after the start of motion."""
+    k = int(np.searchsorted(tm, run.pass_times[0][0] + t_after))
+    return float(tau_sigma[min(k, len(tau_sigma) - 1)])
+
+
+def share_at(tm: np.ndarray, pos_cov: np.ndarray, t_eval: np.ndarray, r: float) -> np.ndarray:
+    """Per epoch t_eval, P(|e| <= r) under the model's posterior after the last fix
+    at or before it (0 before the first fix); see `share_bound`."""
+    p = within_probability(pos_cov, r)
+    k = np.searchsorted(tm, np.asarray(t_eval, dtype=float), side="right") - 1
+    return np.where(k >= 0, p[np.clip(k, 0, len(p) - 1)], 0.0)
+
+
 def run_bound(run, t_after: float = 120.0, sigma0: float | None = None) -> float:
     """The bound on a simulated run at t_after s after the start of motion (the
     first pass), with the world's true noise and the navigator's latency prior."""
     tm, (sig, _) = _run_model(run, sigma0)
-    k = int(np.searchsorted(tm, run.pass_times[0][0] + t_after))
-    return float(sig[min(k, len(sig) - 1)])
+    return sigma_after(run, tm, sig, t_after)
 
 
 def share_bound(run, t_eval: np.ndarray, r: float = 0.05, sigma0: float | None = None) -> np.ndarray:
@@ -173,9 +186,7 @@ def share_bound(run, t_eval: np.ndarray, r: float = 0.05, sigma0: float | None =
     bounds the expected share of epochs within r (linearity of expectation): a
     p95 <= r target is out of reach in expectation where the mean is below 0.95."""
     tm, (_, pos) = _run_model(run, sigma0)
-    p = within_probability(pos, r)
-    k = np.searchsorted(tm, np.asarray(t_eval, dtype=float), side="right") - 1
-    return np.where(k >= 0, p[np.clip(k, 0, len(p) - 1)], 0.0)
+    return share_at(tm, pos, t_eval, r)
 
 
 def navigating_fix_times(run) -> np.ndarray:
@@ -212,8 +223,9 @@ def main(argv=None) -> int:
     shares = []
     for seed in seeds:
         run = simulate(_scenario(a.case, seed, not a.full))
-        b = run_bound(run, a.after, a.prior)
-        sh = share_bound(run, navigating_fix_times(run), a.within, a.prior)
+        tm, (sig, pos) = _run_model(run, a.prior)          # the model once for both figures
+        b = sigma_after(run, tm, sig, a.after)
+        sh = share_at(tm, pos, navigating_fix_times(run), a.within)
         shares.append(sh)
         w = run.world
         print(f"{a.case} seed {seed}: latency {1e3 * w.latency:.0f} ms, GNSS {w.gnss_rate:g} Hz: "
