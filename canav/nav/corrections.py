@@ -96,6 +96,7 @@ class SensorCorrections:
     def rotate_body(self, r) -> None:
         """The body axes turned by R (r, 3x3, the mount feedback): the body-frame
         biases turn with them (b <- R b)."""
+        r = r.tolist() if hasattr(r, "tolist") else r     # Python floats: the same products, no numpy scalars
         for name in ("gyro_bias", "gyro_markov", "accel_bias"):
             b = getattr(self, name)
             setattr(self, name, [float(r[i][X] * b[X] + r[i][Y] * b[Y] + r[i][Z] * b[Z]) for i in (X, Y, Z)])
@@ -113,13 +114,23 @@ class SensorCorrections:
         out by L) to the corrections: every block of L beyond the navigation
         states goes to the field of the same name (a list, or a float for a
         one-state block); a new sensor state is a field here with its block's name."""
-        for name, size in L.blocks:
-            if name in _NAV_BLOCKS or name in _FED_BY_AIDING:
-                continue
-            sl = L.block(name)
+        for name, start, stop in _fed_blocks(L):
             corr = getattr(self, name)
             if isinstance(corr, list):
-                for k, i in enumerate(range(sl.start, sl.stop)):
+                for k, i in enumerate(range(start, stop)):
                     corr[k] += dx[i]
             else:
-                setattr(self, name, corr + dx[sl.start])
+                setattr(self, name, corr + dx[start])
+
+
+_FED_CACHE: list = [None, ()]
+
+
+def _fed_blocks(L: StateLayout) -> tuple:
+    """(name, start, stop) of the blocks of L that `apply` adds to the corrections
+    (cached for the last layout: it runs at every feedback)."""
+    if _FED_CACHE[0] is not L:
+        _FED_CACHE[1] = tuple((name, L.block(name).start, L.block(name).stop) for name, _ in L.blocks
+                              if name not in _NAV_BLOCKS and name not in _FED_BY_AIDING)
+        _FED_CACHE[0] = L
+    return _FED_CACHE[1]

@@ -330,6 +330,7 @@ class InsFilter:
         H = np.asarray(H, dtype=float).reshape(z.size, self.n)
         R = np.asarray(R, dtype=float)
         m = z.size
+        Rd = None
         if R.ndim == 1:
             Rd = R
             R = np.zeros((m, m))
@@ -352,8 +353,10 @@ class InsFilter:
             K = self._conditioned_gain(P, H, R, hold)
         dx = K @ z                                               # eq. 15 (prior x = 0)
         IKH = _eye(self.n) - K @ H
-        P = IKH @ P @ IKH.T + (K @ R) @ K.T                      # eq. 16, Joseph form
-        P += P.T
+        # K R for a diagonal R is K scaled by columns (the same products; the zeros add nothing)
+        KR = K @ R if Rd is None else K * Rd
+        P = IKH @ P @ IKH.T + KR @ K.T                           # eq. 16, Joseph form
+        P = P + P.T             # (not +=: P.T overlaps P, numpy would copy it first)
         P *= 0.5
         prior, self.P = self.P, P
         if self.recorder is not None:      # post-processing (canav.post.recorder)
