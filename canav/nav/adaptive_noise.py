@@ -28,6 +28,11 @@ import math
 import numpy as np
 
 
+def _floats(a) -> list:
+    """A 1-D sequence as a list of Python floats."""
+    return np.asarray(a, dtype=float).reshape(-1).tolist()
+
+
 class InnovationScaler:
     """Windowed covariance matching of one measurement type's R."""
 
@@ -60,11 +65,11 @@ class InnovationScaler:
         if self._t is None or t > self._t:
             self._t = t
         zz = hph = rn = 0.0
-        for i in range(len(z)):
-            zi = float(z[i])
+        # as Python floats (the same values as float(z[i]) ...; no numpy scalars)
+        for zi, si, ri, rni in zip(_floats(z), _floats(s_diag), _floats(r_used), _floats(r_nominal)):
             zz += zi * zi
-            hph += float(s_diag[i]) - float(r_used[i])
-            rn += float(r_nominal[i])
+            hph += si - ri
+            rn += rni
         if not (math.isfinite(zz) and math.isfinite(hph) and rn > 0.0):
             return
         self._num += zz - hph
@@ -134,7 +139,7 @@ class ProcessNoiseScaler:
     def add(self, t: float, z, s_diag) -> None:
         """One accepted innovation z with diag S = diag(H P- H^T) + diag R."""
         u = np.asarray(z, dtype=float) / np.sqrt(np.asarray(s_diag, dtype=float))
-        if not np.all(np.isfinite(u)) or (self._t is not None and t <= self._t):
+        if not np.isfinite(u).all() or (self._t is not None and t <= self._t):
             return
         if self._t is not None:
             dt = t - self._t

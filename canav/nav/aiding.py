@@ -360,7 +360,7 @@ class InsAiding:
                     self.stats["gnss_stale"] += 1   # older than the buffer: useless
                     return
             past = self.ins.snapshot()
-        cbn = attitude.quat_to_dcm(np.array(past[SNAP_Q]))
+        cbn = attitude.quat_to_dcm(past[SNAP_Q])
         if L.gnss_bias is not None and self.fix_method is not None and f.method != self.fix_method:
             self.reset_gnss_bias()       # another fix type: another error process
         sh, sv = c.gnss_sigma(f.method, f.hdop)
@@ -405,7 +405,7 @@ class InsAiding:
         if c.use_gnss_attitude and tm >= self.att_holdoff_until and tm >= self.att_next_t - 1e-6:
             # the INS state at tm looked up above (nothing has moved the INS or its
             # history since; the current state where the history does not reach tm)
-            att = self._attitude_rows(tm, past)
+            att = self._attitude_rows(tm, past, cbn)
             if att is not None:
                 self.att_next_t = tm + c.attitude_interval
         if att is not None:
@@ -490,16 +490,15 @@ class InsAiding:
             self.detector.speed_hint(tm, self.gnss_filter.speed)
             self.noise.speed_hint(tm, self.gnss_filter.speed)
 
-    def _attitude_rows(self, tm: float, past: tuple):
+    def _attitude_rows(self, tm: float, past: tuple, cbn: np.ndarray):
         """(z, H, R) of the pitch and heading differences INS - 12-state filter
-        (eq. 7-8, 34), or None; past: the INS state at tm."""
+        (eq. 7-8, 34), or None; past: the INS state at tm, cbn its C_b^n."""
         c = self.cfg
         gf = self.gnss_filter
         v_min = c.heading_min_speed if c.nhc else c.heading_min_speed_no_nhc
         if not gf.initialised or gf.n_updates < 10 or gf.speed < v_min:
             return None
         ins = self.ins
-        cbn = attitude.quat_to_dcm(past[SNAP_Q])
         roll, pitch, yaw = attitude.dcm_to_euler(cbn)
         direction = self.direction_hint(tm)
         if direction == 0:

@@ -45,6 +45,12 @@ _NX = GNSS.n
 _POS, _VEL, _ACC, _JERK = GNSS.pos, GNSS.vel, GNSS.acc, GNSS.jerk
 _PN, _PE, _PD = GNSS.comp("pos", N), GNSS.comp("pos", E), GNSS.comp("pos", D)
 _VN, _VE, _VD = GNSS.comp("vel", N), GNSS.comp("vel", E), GNSS.comp("vel", D)
+_MEASURED = {True: np.array([_PN, _PE, _PD]), False: np.array([_PN, _PE])}   # with / without height
+for _a in _MEASURED.values():
+    _a.setflags(write=False)
+# per axis: (vel, acc, jerk, pos) indices, for the cap of an unobserved axis
+_CAP_AXES = tuple((GNSS.comp("vel", ax), GNSS.comp("acc", ax), GNSS.comp("jerk", ax), GNSS.comp("pos", ax))
+                  for ax in (N, E, D))
 
 
 class GnssFilterFlag(IntFlag):
@@ -302,7 +308,7 @@ class GnssDynamicFilter:
             self.height_known = True
         h_meas = float(fix.height) if h_ok else self.h0 - self.x[_PD]
         z_full = earth.geodetic_difference_ned(fix.lat, fix.lon, h_meas, self.lat0, self.lon0, self.h0)
-        idx = np.array([_PN, _PE, _PD]) if h_ok else np.array([_PN, _PE])   # the measured states
+        idx = _MEASURED[h_ok]                                    # the measured states
         if not h_ok:
             self.flags |= GnssFilterFlag.NO_HEIGHT
         if not (r_full[0, 1] or r_full[0, 2] or r_full[1, 2]) and not self.P[_CROSS_AXIS].any():
@@ -476,9 +482,9 @@ class GnssDynamicFilter:
         when its velocity variance exceeds the initial prior it is reset to the
         prior, decorrelated from the others (flagged AXIS_RESET)."""
         cfg = self.cfg
-        for ax in (N, E, D):
-            iv, ia, ik = GNSS.comp("vel", ax), GNSS.comp("acc", ax), GNSS.comp("jerk", ax)
-            if self.P[iv, iv] > cfg.init_vel_std**2:
+        var = self.P.diagonal().tolist()
+        for iv, ia, ik, ip in _CAP_AXES:
+            if var[iv] > cfg.init_vel_std**2:
                 for i in (iv, ia, ik):
                     self.P[i, :] = 0.0
                     self.P[:, i] = 0.0
@@ -486,7 +492,6 @@ class GnssDynamicFilter:
                 self.P[iv, iv] = cfg.init_vel_std**2
                 self.P[ia, ia] = cfg.init_acc_std**2
                 self.P[ik, ik] = cfg.init_jerk_std**2
-                ip = GNSS.comp("pos", ax)
                 if self.P[ip, ip] > cfg.no_height_std**2:
                     self.P[ip, :] = 0.0
                     self.P[:, ip] = 0.0
