@@ -32,6 +32,11 @@ _LATERAL = slice(Y, Z + 1)      # (y, z): the non-holonomic constraint
 _FORWARD = slice(X, X + 1)      # x: the wheel / radar speed
 # the components of mu in the mount block: pitch, yaw (roll is not observable in motion)
 _MOUNT_AXES = slice(Y, Z + 1)
+# constant blocks of H (read-only: written into each H, never changed)
+_I3 = np.eye(3)
+_NEG_I3 = -_I3
+_I3.setflags(write=False)
+_NEG_I3.setflags(write=False)
 
 
 def mount_velocity_columns(v_point_b: np.ndarray) -> np.ndarray:
@@ -105,11 +110,11 @@ def gnss_position(L: StateLayout, lat: float, lon: float, h: float, c_bn: np.nda
         z = z + np.array(gnss_bias)
     H = np.zeros((3, L.n))
     H[:, L.att] = skew(la)
-    H[:, L.pos] = np.eye(3)
+    H[:, L.pos] = _I3
     if age > 0.0:
-        H[:, L.vel] = -age * np.eye(3)
+        H[:, L.vel] = -age * _I3
     if L.gnss_bias is not None:
-        H[:, L.gnss_bias] = -np.eye(3)
+        H[:, L.gnss_bias] = _NEG_I3
     if L.latency is not None and v_antenna is not None:
         H[:, L.latency] = -np.asarray(v_antenna, dtype=float).reshape(3, 1)
     if L.mount is not None:
@@ -317,8 +322,8 @@ def zero_rate_rows(L: StateLayout, w_b: np.ndarray) -> np.ndarray:
     """3 rows of H for the corrected gyro minus C_n^b w_ie^n at rest:
     eps_b + eps_r + diag(w) s_g + (m_x, m_y, 0) w_z."""
     H = np.zeros((3, L.n))
-    H[:, L.gyro_bias] = np.eye(3)
-    H[:, L.gyro_markov] = np.eye(3)
+    H[:, L.gyro_bias] = _I3
+    H[:, L.gyro_markov] = _I3
     wb = np.asarray(w_b, dtype=float)
     if L.gyro_scale is not None:
         H[:, L.gyro_scale] = np.diag(wb)
@@ -341,7 +346,7 @@ def zero_velocity_rate(L: StateLayout, c_bn: np.ndarray, v_ned: np.ndarray, w_b:
     z (6,) = (v^n, w_b - C_n^b w_ie^n), H (6, n), R (6,).
     """
     H = np.zeros((6, L.n))
-    H[0:3, L.vel] = np.eye(3)
+    H[0:3, L.vel] = _I3
     H[3:6] = zero_rate_rows(L, w_b)
     w_ie_b = c_bn.T @ w_ie_n
     z = np.concatenate([v_ned, w_b - w_ie_b])
