@@ -232,11 +232,11 @@ class InsAiding:
     def feedback(self, dx: np.ndarray) -> None:
         """The error estimate into the mechanisation, its history and the sensor corrections."""
         ins = self.ins
-        if not np.isfinite(dx).all():
+        d = np.asarray(dx, dtype=float).tolist()      # Python floats: the same values as float(dx[i])
+        if not all(map(math.isfinite, d)):
             self.flags |= _NF_FILTER_RESET
             return
         L = self.layout
-        d = np.asarray(dx, dtype=float).tolist()      # Python floats: the same values as float(dx[i])
         phi, dv, dr = d[L.att], d[L.vel], d[L.pos]
         lat0, lon0, h0 = ins.lat, ins.lon, ins.h
         ins.correct(phi, dv, dr)

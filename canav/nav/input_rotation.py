@@ -23,6 +23,8 @@ import numpy as np
 from canav.nav import attitude
 from canav.nav.state import X, Y, Z
 
+_IDENTITY_ROWS = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
 
 class InputRotation:
     """C_imu^vehicle: configured mount x online residual.
@@ -42,8 +44,10 @@ class InputRotation:
 
     def _set(self, c: np.ndarray) -> None:
         self.dcm = c
-        # None while it is the identity: the samples pass untouched
-        self._rows = None if np.array_equal(c, np.eye(3)) else tuple(c.ravel().tolist())
+        # None while it is the identity: the samples pass untouched (the rows compared
+        # as floats: np.array_equal(c, I) without its array overhead, at every mount feedback)
+        rows = tuple(c.ravel().tolist())
+        self._rows = None if rows == _IDENTITY_ROWS else rows
 
     @property
     def identity(self) -> bool:
@@ -62,7 +66,7 @@ class InputRotation:
         """The input rotation becomes R(mu) C_m, mu = (0, mu_pitch, mu_yaw).
         Returns R(mu) (for the attitude and the corrections), or None when the
         residual against the configured mount would pass mount_max (unchanged)."""
-        r = attitude.rotvec_to_dcm(np.array([0.0, mu_pitch, mu_yaw]))
+        r = attitude.rotvec_to_dcm((0.0, mu_pitch, mu_yaw))
         new = r @ self.dcm
         res = attitude.dcm_to_euler(new @ self.configured.T)
         if max(abs(attitude.wrap_pi(res[Y])), abs(attitude.wrap_pi(res[Z]))) > self.mount_max:

@@ -330,16 +330,16 @@ class InsFilter:
         H = np.asarray(H, dtype=float).reshape(z.size, self.n)
         R = np.asarray(R, dtype=float)
         m = z.size
-        Rd = None
-        if R.ndim == 1:
-            Rd = R
-            R = np.zeros((m, m))
-            R.flat[::m + 1] = Rd
+        diag_r = R.ndim == 1            # R given by its diagonal (the measurement models' form)
         if not math.isfinite(float(z.sum()) + float(H.sum()) + float(R.sum())):
             return UpdateResult(False, math.inf, m)
         P = self.P
         PHt = P @ H.T
-        S = H @ PHt + R                                          # eq. 14 denominator
+        S = H @ PHt                                              # eq. 14 denominator: + R
+        if diag_r:
+            S.flat[::m + 1] += R        # (the zeros of a full R would add nothing off the diagonal)
+        else:
+            S = S + R
         try:
             Sinv = np.linalg.inv(S)
         except np.linalg.LinAlgError:
@@ -350,11 +350,11 @@ class InsFilter:
         if hold is None:
             K = PHt @ Sinv                                       # eq. 14
         else:
-            K = self._conditioned_gain(P, H, R, hold)
+            K = self._conditioned_gain(P, H, np.diag(R) if diag_r else R, hold)
         dx = K @ z                                               # eq. 15 (prior x = 0)
         IKH = _eye(self.n) - K @ H
         # K R for a diagonal R is K scaled by columns (the same products; the zeros add nothing)
-        KR = K @ R if Rd is None else K * Rd
+        KR = K * R if diag_r else K @ R
         P = IKH @ P @ IKH.T + KR @ K.T                           # eq. 16, Joseph form
         P = P + P.T             # (not +=: P.T overlaps P, numpy would copy it first)
         P *= 0.5
