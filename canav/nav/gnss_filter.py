@@ -281,9 +281,10 @@ class GnssDynamicFilter:
             self.flags |= GnssFilterFlag.BAD_FIX
             return
         h_ok = fix.height is not None and math.isfinite(float(fix.height))
+        rv = r_full.ravel().tolist()          # the covariance's entries as floats, row major
         if not (math.isfinite(t) and math.isfinite(fix.lat) and math.isfinite(fix.lon)
-                and abs(fix.lat) <= math.pi / 2 and np.isfinite(r_full).all()
-                and (r_full.diagonal() > 0.0).all()):
+                and abs(fix.lat) <= math.pi / 2 and all(map(math.isfinite, rv))
+                and rv[0] > 0.0 and rv[4] > 0.0 and rv[8] > 0.0):
             self.flags |= GnssFilterFlag.BAD_FIX
             return
         if fix.height is not None and not h_ok:
@@ -311,7 +312,7 @@ class GnssDynamicFilter:
         idx = _MEASURED[h_ok]                                    # the measured states
         if not h_ok:
             self.flags |= GnssFilterFlag.NO_HEIGHT
-        if not (r_full[0, 1] or r_full[0, 2] or r_full[1, 2]) and not self.P[_CROSS_AXIS].any():
+        if not (rv[1] or rv[2] or rv[5]) and not self.P[_CROSS_AXIS].any():      # R_NE, R_ND, R_ED
             # no cross-axis terms: three independent 4-state chains (same values)
             s, nis, lazy = self._update_axes(dt, z_full, r_full, len(idx))
             self._lazy = lazy
