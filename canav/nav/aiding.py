@@ -417,7 +417,7 @@ class InsAiding:
             if ok:
                 self.stats["attitude_used"] += 1
                 z = np.concatenate([z, za])
-                H = np.vstack([H, Ha])
+                H = np.concatenate([H, Ha])      # (= np.vstack of the two 2-D blocks)
                 R = np.concatenate([R, Ra])
             else:
                 Ra = None
