@@ -30,7 +30,7 @@ import numpy as np
 
 def _floats(a) -> list:
     """A 1-D sequence as a list of Python floats."""
-    return np.asarray(a, dtype=float).reshape(-1).tolist()
+    return np.asarray(a, dtype=float).tolist()
 
 
 class InnovationScaler:
