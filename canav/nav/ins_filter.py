@@ -52,6 +52,13 @@ def _eye(n: int) -> np.ndarray:
     return e
 
 
+def _full_r(r_diag: np.ndarray, m: int) -> np.ndarray:
+    """The m x m R of a diagonal given as a vector."""
+    R = np.zeros((m, m))
+    R.flat[::m + 1] = r_diag
+    return R
+
+
 def _pairs(rows: slice | list, cols: slice | list) -> list[tuple[int, int]]:
     """(row, col) of every entry of a block of F, row-major."""
     r = range(rows.start, rows.stop) if isinstance(rows, slice) else rows
@@ -350,7 +357,7 @@ class InsFilter:
         if hold is None:
             K = PHt @ Sinv                                       # eq. 14
         else:
-            K = self._conditioned_gain(P, H, np.diag(R) if diag_r else R, hold)
+            K = self._conditioned_gain(P, H, _full_r(R, m) if diag_r else R, hold)
         dx = K @ z                                               # eq. 15 (prior x = 0)
         IKH = _eye(self.n) - K @ H
         # K R for a diagonal R is K scaled by columns (the same products; the zeros add nothing)
