@@ -45,6 +45,12 @@ _NX = GNSS.n
 _POS, _VEL, _ACC, _JERK = GNSS.pos, GNSS.vel, GNSS.acc, GNSS.jerk
 _PN, _PE, _PD = GNSS.comp("pos", N), GNSS.comp("pos", E), GNSS.comp("pos", D)
 _VN, _VE, _VD = GNSS.comp("vel", N), GNSS.comp("vel", E), GNSS.comp("vel", D)
+_MEASURED = {True: np.array([_PN, _PE, _PD]), False: np.array([_PN, _PE])}   # with / without height
+for _a in _MEASURED.values():
+    _a.setflags(write=False)
+# per axis: (vel, acc, jerk, pos) indices, for the cap of an unobserved axis
+_CAP_AXES = tuple((GNSS.comp("vel", ax), GNSS.comp("acc", ax), GNSS.comp("jerk", ax), GNSS.comp("pos", ax))
+                  for ax in (N, E, D))
 
 
 class GnssFilterFlag(IntFlag):
@@ -275,9 +281,10 @@ class GnssDynamicFilter:
             self.flags |= GnssFilterFlag.BAD_FIX
             return
         h_ok = fix.height is not None and math.isfinite(float(fix.height))
+        rv = r_full.ravel().tolist()          # the covariance's entries as floats, row major
         if not (math.isfinite(t) and math.isfinite(fix.lat) and math.isfinite(fix.lon)
-                and abs(fix.lat) <= math.pi / 2 and np.isfinite(r_full).all()
-                and (r_full.diagonal() > 0.0).all()):
+                and abs(fix.lat) <= math.pi / 2 and all(map(math.isfinite, rv))
+                and rv[0] > 0.0 and rv[4] > 0.0 and rv[8] > 0.0):
             self.flags |= GnssFilterFlag.BAD_FIX
             return
         if fix.height is not None and not h_ok:
@@ -302,10 +309,10 @@ class GnssDynamicFilter:
             self.height_known = True
         h_meas = float(fix.height) if h_ok else self.h0 - self.x[_PD]
         z_full = earth.geodetic_difference_ned(fix.lat, fix.lon, h_meas, self.lat0, self.lon0, self.h0)
-        idx = np.array([_PN, _PE, _PD]) if h_ok else np.array([_PN, _PE])   # the measured states
+        idx = _MEASURED[h_ok]                                    # the measured states
         if not h_ok:
             self.flags |= GnssFilterFlag.NO_HEIGHT
-        if not (r_full[0, 1] or r_full[0, 2] or r_full[1, 2]) and not self.P[_CROSS_AXIS].any():
+        if not (rv[1] or rv[2] or rv[5]) and not self.P[_CROSS_AXIS].any():      # R_NE, R_ND, R_ED
             # no cross-axis terms: three independent 4-state chains (same values)
             s, nis, lazy = self._update_axes(dt, z_full, r_full, len(idx))
             self._lazy = lazy
@@ -476,9 +483,9 @@ class GnssDynamicFilter:
         when its velocity variance exceeds the initial prior it is reset to the
         prior, decorrelated from the others (flagged AXIS_RESET)."""
         cfg = self.cfg
-        for ax in (N, E, D):
-            iv, ia, ik = GNSS.comp("vel", ax), GNSS.comp("acc", ax), GNSS.comp("jerk", ax)
-            if self.P[iv, iv] > cfg.init_vel_std**2:
+        var = self.P.diagonal().tolist()
+        for iv, ia, ik, ip in _CAP_AXES:
+            if var[iv] > cfg.init_vel_std**2:
                 for i in (iv, ia, ik):
                     self.P[i, :] = 0.0
                     self.P[:, i] = 0.0
@@ -486,7 +493,6 @@ class GnssDynamicFilter:
                 self.P[iv, iv] = cfg.init_vel_std**2
                 self.P[ia, ia] = cfg.init_acc_std**2
                 self.P[ik, ik] = cfg.init_jerk_std**2
-                ip = GNSS.comp("pos", ax)
                 if self.P[ip, ip] > cfg.no_height_std**2:
                     self.P[ip, :] = 0.0
                     self.P[:, ip] = 0.0

@@ -52,6 +52,13 @@ def _eye(n: int) -> np.ndarray:
     return e
 
 
+def _full_r(r_diag: np.ndarray, m: int) -> np.ndarray:
+    """The m x m R of a diagonal given as a vector."""
+    R = np.zeros((m, m))
+    R.flat[::m + 1] = r_diag
+    return R
+
+
 def _pairs(rows: slice | list, cols: slice | list) -> list[tuple[int, int]]:
     """(row, col) of every entry of a block of F, row-major."""
     r = range(rows.start, rows.stop) if isinstance(rows, slice) else rows
@@ -330,15 +337,16 @@ class InsFilter:
         H = np.asarray(H, dtype=float).reshape(z.size, self.n)
         R = np.asarray(R, dtype=float)
         m = z.size
-        if R.ndim == 1:
-            Rd = R
-            R = np.zeros((m, m))
-            R.flat[::m + 1] = Rd
+        diag_r = R.ndim == 1            # R given by its diagonal (the measurement models' form)
         if not math.isfinite(float(z.sum()) + float(H.sum()) + float(R.sum())):
             return UpdateResult(False, math.inf, m)
         P = self.P
         PHt = P @ H.T
-        S = H @ PHt + R                                          # eq. 14 denominator
+        S = H @ PHt                                              # eq. 14 denominator: + R
+        if diag_r:
+            S.flat[::m + 1] += R        # (the zeros of a full R would add nothing off the diagonal)
+        else:
+            S = S + R
         try:
             Sinv = np.linalg.inv(S)
         except np.linalg.LinAlgError:
@@ -349,11 +357,13 @@ class InsFilter:
         if hold is None:
             K = PHt @ Sinv                                       # eq. 14
         else:
-            K = self._conditioned_gain(P, H, R, hold)
+            K = self._conditioned_gain(P, H, _full_r(R, m) if diag_r else R, hold)
         dx = K @ z                                               # eq. 15 (prior x = 0)
         IKH = _eye(self.n) - K @ H
-        P = IKH @ P @ IKH.T + (K @ R) @ K.T                      # eq. 16, Joseph form
-        P += P.T
+        # K R for a diagonal R is K scaled by columns (the same products; the zeros add nothing)
+        KR = K * R if diag_r else K @ R
+        P = IKH @ P @ IKH.T + KR @ K.T                           # eq. 16, Joseph form
+        P = P + P.T             # (not +=: P.T overlaps P, numpy would copy it first)
         P *= 0.5
         prior, self.P = self.P, P
         if self.recorder is not None:      # post-processing (canav.post.recorder)
