@@ -200,8 +200,8 @@ class Navigator(NavDiagnostics):
         """A gap: more than 5 sample intervals (50 ms at 100 Hz), at most max_imu_dt."""
         return min(self.cfg.max_imu_dt, max(5.0 * self.dt_nom, 0.05))
 
-    def _time_step(self, t: float, s: ImuSample) -> tuple[float | None, int] | None:
-        """(dt, flags) of a sample at t, None for a sample to skip. A clock
+    def _time_step(self, t: float, s: ImuSample, gap: float) -> tuple[float | None, int] | None:
+        """(dt, flags) of a sample at t (gap: _gap_limit()), None for a sample to skip. A clock
         stepping back is re-based; a long silence is bridged, restarts the INS or
         (without GNSS meanwhile) is taken for a clock jump; a gap is flagged and
         the covariance opened either way."""
@@ -228,7 +228,7 @@ class Navigator(NavDiagnostics):
                 return None, flags
             self._rebase(t, forward=True, gap=dt)
             return self.dt_nom, flags | _NF_TIME_JUMP
-        if dt > self._gap_limit():
+        if dt > gap:
             return dt, flags | _NF_IMU_DEGRADED    # a gap: integrated over, covariance inflated
         self.dt_nom += 0.05 * (dt - self.dt_nom)
         return dt, flags
@@ -243,7 +243,7 @@ class Navigator(NavDiagnostics):
             self.stats["imu_skipped"] += 1
             return self._repeat(_NF_IMU_FAULT)
         gap = self._gap_limit()
-        step = self._time_step(t, s)
+        step = self._time_step(t, s, gap)
         if step is None:
             self.stats["imu_skipped"] += 1
             return self._repeat(_NF_TIME_JUMP)

@@ -141,9 +141,12 @@ class Strapdown:
 
     def rate_nb(self, w_ib, c: tuple) -> np.ndarray:
         """w_nb^b = w_ib^b - C_n^b w_in^n for the corrected rate w_ib and c = dcm_rows()."""
-        ie = self.earth_rate()
-        en = self.transport_rate()
-        inx, iny, inz = ie[0] + en[0], en[1], ie[2] + en[2]
+        # earth_rate() + transport_rate(), written out (the same operations): this runs per sample
+        lat = self.lat
+        rnh = self._rn + self.h
+        inx = _OM * math.cos(lat) + self.ve / rnh
+        iny = -self.vn / (self._rm + self.h)
+        inz = -_OM * math.sin(lat) + -self.ve * math.tan(lat) / rnh
         return np.array([w_ib[0] - (c[0] * inx + c[3] * iny + c[6] * inz),
                          w_ib[1] - (c[1] * inx + c[4] * iny + c[7] * inz),
                          w_ib[2] - (c[2] * inx + c[5] * iny + c[8] * inz)])
@@ -152,7 +155,7 @@ class Strapdown:
         """Acceleration C_b^n f^b + g^n (NED) for the corrected specific force f_b and c = dcm_rows()."""
         return np.array([c[0] * f_b[0] + c[1] * f_b[1] + c[2] * f_b[2],
                          c[3] * f_b[0] + c[4] * f_b[1] + c[5] * f_b[2],
-                         c[6] * f_b[0] + c[7] * f_b[1] + c[8] * f_b[2] + self.gravity])
+                         c[6] * f_b[0] + c[7] * f_b[1] + c[8] * f_b[2] + self._g])
 
     def reset_history(self) -> None:
         """Forget the previous interval (after a gap or a fault)."""
