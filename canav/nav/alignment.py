@@ -93,8 +93,14 @@ def level_from_specific_force(f_mean: np.ndarray) -> tuple[float, float]:
     f = np.asarray(f_mean, dtype=float).reshape(3)
     if not np.all(np.isfinite(f)) or float(f @ f) == 0.0:
         raise ValueError(f"specific force must be finite and non-zero, got {f}")
-    pitch = math.atan2(f[0], math.hypot(f[1], f[2]))  # eq. 3
-    roll = math.atan2(-f[1], -f[2])                    # eq. 4
+    return _level(float(f[0]), float(f[1]), float(f[2]))
+
+
+def _level(fx: float, fy: float, fz: float) -> tuple[float, float]:
+    """level_from_specific_force of a checked (fx, fy, fz), as floats (the aligner
+    runs it on every sample at rest)."""
+    pitch = math.atan2(fx, math.hypot(fy, fz))   # eq. 3
+    roll = math.atan2(-fy, -fz)                   # eq. 4
     return roll, pitch
 
 
@@ -111,6 +117,22 @@ def level_std(f_mean: np.ndarray, f_std: np.ndarray) -> tuple[float, float]:
     roll_var = (fz * s[1]) ** 2 / r2**2 + (fy * s[2]) ** 2 / r2**2
     # pitch = atan2(fx, r): d/dfx = r/n2, d/dfy = -fx fy/(r n2), d/dfz = -fx fz/(r n2)
     pitch_var = (r * s[0] / n2) ** 2 + (fx * fy * s[1] / (r * n2)) ** 2 + (fx * fz * s[2] / (r * n2)) ** 2
+    return math.sqrt(roll_var), math.sqrt(pitch_var)
+
+
+def _level_std(fx: float, fy: float, fz: float, s0: float, s1: float, s2: float) -> tuple[float, float]:
+    """level_std with Python floats (the aligner runs it on every sample at rest):
+    the same operations (numpy's scalar ** 2 and Python's both call the C
+    library's pow). Outside moderate magnitudes, where Python floats raise
+    (division by zero, overflow of **) and numpy scalars do not, level_std itself."""
+    r2 = fy * fy + fz * fz
+    if not (1e-20 < r2 and abs(fx) < 1e20 and abs(fy) < 1e20 and abs(fz) < 1e20
+            and 0.0 <= s0 < 1e20 and 0.0 <= s1 < 1e20 and 0.0 <= s2 < 1e20):
+        return level_std(np.array([fx, fy, fz]), np.array([s0, s1, s2]))
+    n2 = r2 + fx * fx
+    r = math.sqrt(r2)
+    roll_var = (fz * s1) ** 2 / r2**2 + (fy * s2) ** 2 / r2**2
+    pitch_var = (r * s0 / n2) ** 2 + (fx * fy * s1 / (r * n2)) ** 2 + (fx * fz * s2 / (r * n2)) ** 2
     return math.sqrt(roll_var), math.sqrt(pitch_var)
 
 
@@ -368,8 +390,11 @@ class Aligner:
                 and self._acc.n < self.stationary_samples and self._acc.duration < cfg.relevel_time:
             return   # a shorter later stop (or a false one during a slow pull-away): keep the levelling
         if self._acc.n >= cfg.min_level_samples and self._acc.duration >= cfg.min_level_time - 1e-9:
-            f = self._acc.mean
-            roll, pitch = level_from_specific_force(f)               # eq. 3-4
+            fx, fy, fz = self._acc.mean_floats()
+            if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)) \
+                    or fx * fx + fy * fy + fz * fz == 0.0:
+                level_from_specific_force(np.array([fx, fy, fz]))   # raises its ValueError
+            roll, pitch = _level(fx, fy, fz)                         # eq. 3-4
             an = cfg.accel_noise_std
             sq = math.sqrt(self._acc.n)
             b2 = cfg.accel_bias_std**2
@@ -377,7 +402,7 @@ class Aligner:
             for v in self._acc.std_floats():
                 se = (v if v >= an else an) / sq                     # standard error of the mean
                 s_tot.append(math.sqrt(se * se + b2))
-            self.roll_std, self.pitch_std = level_std(f, s_tot)
+            self.roll_std, self.pitch_std = _level_std(fx, fy, fz, *s_tot)
             self.roll, self.pitch = roll, pitch
             self.levelled = True
             self.level_source = "stationary"
