@@ -68,6 +68,17 @@ _NF_STATIONARY = int(NavFlag.STATIONARY)
 _NF_TIME_JUMP = int(NavFlag.TIME_JUMP)
 _IF_DEGRADED = int(ImuFlag.GYRO_DEGRADED | ImuFlag.ACCEL_DEGRADED)
 
+# ImuFlag objects by value (IntFlag construction costs ~1 us per sample; they are immutable)
+_IMU_FLAGS: dict = {}
+
+
+def _imu_flag(v: int) -> ImuFlag:
+    """ImuFlag(v), one shared object per value."""
+    f = _IMU_FLAGS.get(v)
+    if f is None:
+        f = _IMU_FLAGS[v] = ImuFlag(v)
+    return f
+
 
 class Navigator(NavDiagnostics):
     """Samples one at a time in time order; `imu` returns a NavSolution every call.
@@ -260,7 +271,7 @@ class Navigator(NavDiagnostics):
         # ---- before the INS runs: alignment
         if self.ins is None:
             if chk.gyro_ok and chk.accel_ok:
-                self.aligner.add_imu(ImuSample(t, np.array(chk.gyro), np.array(chk.accel), ImuFlag(chk.imu_flags)))
+                self.aligner.add_imu(ImuSample(t, np.array(chk.gyro), np.array(chk.accel), _imu_flag(chk.imu_flags)))
                 self._w_raw_recent = chk.gyro
             else:
                 self.stats["imu_bad"] += 1

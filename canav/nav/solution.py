@@ -106,10 +106,13 @@ _SOL_DEFAULTS = [getattr(NavSolution(0.0, NavState.WAITING), k) for k in SOLUTIO
 _SOL_ARRAYS = tuple(i for i, v in enumerate(_SOL_DEFAULTS) if isinstance(v, np.ndarray))
 
 
-def blank_solution(t: float, state: NavState, flags: NavFlag) -> NavSolution:
-    """NavSolution(t, state, flags) with every other field at its default."""
+def blank_solution(t: float, state: NavState, flags: NavFlag, set_later: frozenset = frozenset()) -> NavSolution:
+    """NavSolution(t, state, flags) with every other field at its default.
+    set_later: names of array fields the caller sets at once (their default is
+    not copied: the caller must replace them)."""
     vals = _SOL_DEFAULTS[:]
     vals[0], vals[1], vals[2] = t, state, flags
     for i in _SOL_ARRAYS:
-        vals[i] = vals[i].copy()
+        if SOLUTION_FIELDS[i] not in set_later:
+            vals[i] = vals[i].copy()
     return NavSolution(*vals)

@@ -19,9 +19,15 @@ import math
 import numpy as np
 
 from canav.nav.solution import NavFlag, NavSolution, NavState, blank_solution, navflag
+from canav.nav.strapdown import vec3
 from canav.samples import FixMethod
 
 _NF_REVERSE = int(NavFlag.REVERSE)
+# the array fields aligning_solution sets itself, by (levelled, GNSS filter initialised):
+# their defaults are not copied (~0.3 us each)
+_SET_LATER = {(lev, ini): frozenset(("gyro_bias",) + (("euler_std",) if lev else ())
+                                    + (("vel_ned", "pos_cov_ned", "vel_std") if ini else ()))
+              for lev in (False, True) for ini in (False, True)}
 
 
 def aligning_solution(t: float, state: NavState, flags: int, aligner, gnss_filter) -> NavSolution:
@@ -32,12 +38,12 @@ def aligning_solution(t: float, state: NavState, flags: int, aligner, gnss_filte
     filter once it is initialised (no attitude yet for the lever arm).
     """
     al = aligner
-    sol = blank_solution(t, state, navflag(flags))
+    gf = gnss_filter
+    sol = blank_solution(t, state, navflag(flags), _SET_LATER[al.levelled, gf.initialised])
     if al.levelled:
         sol.roll, sol.pitch = float(al.roll), float(al.pitch)
         sol.euler_std = np.array([al.roll_std, al.pitch_std, math.inf])
     sol.gyro_bias = np.asarray(al.gyro_bias, dtype=float).copy()
-    gf = gnss_filter
     if gf.initialised:
         sol.fading_factor = float(gf.fading_factor)
         sol.gnss_age = max(0.0, t - gf.t)
@@ -76,7 +82,7 @@ def ins_solution(t: float, state: NavState, flags: int, ins, terms: dict, w_out,
         flags |= _NF_REVERSE
     rates = ins.rate_nb(w_out, cr)
     acc = ins.accel_ned(f_c, cr)
-    vel = np.array([ins.vn, ins.ve, ins.vd])
+    vel = vec3(ins.vn, ins.ve, ins.vd)
     ch = terms
     return NavSolution(t, state, navflag(flags), ins.lat, ins.lon, ins.h, vel, r, p, y, rates, acc,
                        ch["pos_cov"], ch["vel_std"], ch["att_cov"], ch["euler_std"], ch["pos_att"],
