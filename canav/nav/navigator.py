@@ -196,8 +196,10 @@ class Navigator(NavDiagnostics):
             wmean = aid.propagate()
             aid.pseudo_measurements(t, wmean, self._stationary)
         # ---- GNSS fixes that were waiting for the IMU to reach their time
-        for f in self.fixes.due(t):
-            aid.apply_fix(f, t)
+        # (most samples have none: no generator for them)
+        if self.fixes.pending:
+            for f in self.fixes.due(t):
+                aid.apply_fix(f, t)
         # ---- speed
         if aid.speed_due(self._speed, t):
             aid.speed_update(self._speed, t)
