@@ -51,7 +51,7 @@ def aligning_solution(t: float, state: NavState, flags: int, aligner, gnss_filte
         sol.lat, sol.lon, sol.height = lat, lon, h
         sol.vel_ned = gf.velocity_ned
         sol.pos_cov_ned = gf.position_cov_ned
-        sol.vel_std = np.sqrt(np.maximum(np.diag(gf.velocity_cov), 0.0))
+        sol.vel_std = np.sqrt(np.maximum(gf.velocity_cov.diagonal(), 0.0))   # (np.diag: ~1 us more)
     return sol
 
 

@@ -218,14 +218,16 @@ class StationaryDetector:
         # saying motion, or by a speed hint saying rest (speed_hint)
         ks = self.drift_sigmas * math.sqrt(2.0)
         md = self._mean_density
-        span = max(t - self._buf[0][0], 1e-6)
+        if md is None:      # the most noise a window at rest may have (it passed the std test)
+            sm_g, sm_a = self.gyro_std_max / math.sqrt(n), self.accel_std_max / math.sqrt(n)
+        else:
+            span = max(t - self._buf[0][0], 1e-6)
+            sm_g, sm_a = md[0] / math.sqrt(span), md[1] / math.sqrt(span)
+        # one tolerance per sensor (the same for its three axes)
+        tol_g = max(self.drift_gyro, ks * sm_g)
+        tol_a = max(self.drift_accel, ks * sm_a)
         for i in range(6):
-            if md is None:      # the most noise a window at rest may have (it passed the std test)
-                sm = (self.gyro_std_max if i < 3 else self.accel_std_max) / math.sqrt(n)
-            else:
-                sm = md[0 if i < 3 else 1] / math.sqrt(span)
-            tol = max(self.drift_gyro if i < 3 else self.drift_accel, ks * sm)
-            if abs(mean[i] - ref[i]) > tol:
+            if abs(mean[i] - ref[i]) > (tol_g if i < 3 else tol_a):
                 return False
         return True
 
