@@ -67,7 +67,8 @@ def quat_multiply(p, q) -> tuple:
 
 def quat_normalise(q) -> tuple:
     """The unit quaternion of a 4-sequence, scalar part >= 0, as a tuple of floats."""
-    w, x, y, z = (float(c) for c in q)
+    w, x, y, z = q
+    w, x, y, z = float(w), float(x), float(y), float(z)   # (a generator costs ~0.5 us more)
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if w < 0:
         n = -n
@@ -102,7 +103,8 @@ def quat_to_rotvec(q) -> np.ndarray:
 
 
 def quat_to_dcm(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = (float(c) for c in q)
+    w, x, y, z = q
+    w, x, y, z = float(w), float(x), float(y), float(z)
     return np.array([
         [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],

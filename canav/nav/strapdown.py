@@ -107,7 +107,8 @@ class Strapdown:
         return np.array([self.vn, self.ve, self.vd])
 
     def dcm(self) -> np.ndarray:
-        return attitude.quat_to_dcm(self.q)
+        """C_b^n (attitude.quat_to_dcm of q, from the floats without the 4-array)."""
+        return attitude.quat_to_dcm((self.q0, self.q1, self.q2, self.q3))
 
     def dcm_rows(self) -> tuple:
         """C_b^n as nine floats (row major)."""
