@@ -64,7 +64,8 @@ class StateHistory:
     def correct(self, dlin: tuple, dq: tuple) -> None:
         """Record a closed-loop correction: state += dlin (lat, lon, h, vn, ve, vd)
         and q <- dq * q."""
-        self._tot_lin = tuple(a + b for a, b in zip(self._tot_lin, dlin))
+        a, b = self._tot_lin, dlin     # (a 6-tuple: the generator over zip() costs ~1 us more)
+        self._tot_lin = (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5])
         self._tot_q = _qnorm(_qmul(dq, self._tot_q))
 
     def _corrected(self, i: int) -> tuple:
@@ -94,7 +95,8 @@ class StateHistory:
         t0, t1 = ts[i - 1], ts[i]
         a = (t - t0) / (t1 - t0)
         s0, s1 = self._corrected(i - 1), self._corrected(i)
-        out = tuple(s0[k] + a * (s1[k] - s0[k]) for k in range(6))
+        out = (s0[0] + a * (s1[0] - s0[0]), s0[1] + a * (s1[1] - s0[1]), s0[2] + a * (s1[2] - s0[2]),
+               s0[3] + a * (s1[3] - s0[3]), s0[4] + a * (s1[4] - s0[4]), s0[5] + a * (s1[5] - s0[5]))
         w0, x0, y0, z0 = s0[SNAP_Q]
         w1, x1, y1, z1 = s1[SNAP_Q]
         sign = 1.0 if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -1.0
