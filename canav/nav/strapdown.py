@@ -165,9 +165,10 @@ class Strapdown:
 
     def accel_ned(self, f_b, c: tuple) -> np.ndarray:
         """Acceleration C_b^n f^b + g^n (NED) for the corrected specific force f_b and c = dcm_rows()."""
-        return vec3(c[0] * f_b[0] + c[1] * f_b[1] + c[2] * f_b[2],
-                    c[3] * f_b[0] + c[4] * f_b[1] + c[5] * f_b[2],
-                    c[6] * f_b[0] + c[7] * f_b[1] + c[8] * f_b[2] + self._g)
+        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        return vec3(c[0] * fx + c[1] * fy + c[2] * fz,
+                    c[3] * fx + c[4] * fy + c[5] * fz,
+                    c[6] * fx + c[7] * fy + c[8] * fz + self._g)
 
     def reset_history(self) -> None:
         """Forget the previous interval (after a gap or a fault)."""
