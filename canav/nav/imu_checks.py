@@ -34,6 +34,11 @@ _IF_GYRO_MISSING = int(ImuFlag.GYRO_MISSING)
 _IF_SATURATED = int(ImuFlag.SATURATED)
 _IF_STUCK = int(ImuFlag.STUCK)
 _DEGRADED = _IF_GYRO_DEGRADED | _IF_ACCEL_DEGRADED
+# the masks of check(), formed once
+_GYRO_BAD = _IF_GYRO_ERROR | _IF_GYRO_MISSING
+_ACCEL_BAD = _IF_ACCEL_ERROR | _IF_ACCEL_MISSING
+_MISSING = _IF_GYRO_MISSING | _IF_ACCEL_MISSING
+_FAULT = _IF_SATURATED | _IF_STUCK | _IF_GYRO_ERROR | _IF_ACCEL_ERROR
 
 
 @dataclass(slots=True)
@@ -99,15 +104,15 @@ class ImuSampleCheck:
         if stuck_g or stuck_a:
             sf |= _IF_STUCK
         # physically impossible values (beyond any MEMS range) are errors, not data
-        gyro_ok = (not (sf & (_IF_GYRO_ERROR | _IF_GYRO_MISSING)) and not stuck_g
+        gyro_ok = (not (sf & _GYRO_BAD) and not stuck_g
                    and abs(gx) + abs(gy) + abs(gz) < GYRO_MAX)
-        accel_ok = (not (sf & (_IF_ACCEL_ERROR | _IF_ACCEL_MISSING)) and not stuck_a
+        accel_ok = (not (sf & _ACCEL_BAD) and not stuck_a
                     and abs(ax) + abs(ay) + abs(az) < ACCEL_MAX)
-        if not (gyro_ok and accel_ok) and not (sf & (_IF_GYRO_MISSING | _IF_ACCEL_MISSING)):
+        if not (gyro_ok and accel_ok) and not (sf & _MISSING):
             sf |= _IF_GYRO_ERROR if not gyro_ok else 0
             sf |= _IF_ACCEL_ERROR if not accel_ok else 0
         nf = 0
-        if sf & (_IF_SATURATED | _IF_STUCK | _IF_GYRO_ERROR | _IF_ACCEL_ERROR):
+        if sf & _FAULT:
             nf |= _NF_IMU_FAULT
         if sf & _DEGRADED or not (gyro_ok and accel_ok):
             nf |= _NF_IMU_DEGRADED

@@ -211,7 +211,11 @@ class Navigator(NavDiagnostics):
 
     def _gap_limit(self) -> float:
         """A gap: more than 5 sample intervals (50 ms at 100 Hz), at most max_imu_dt."""
-        return min(self.cfg.max_imu_dt, max(5.0 * self.dt_nom, 0.05))
+        # min(max_imu_dt, max(5 dt_nom, 0.05)) exactly, without the calls (per IMU sample)
+        g = 5.0 * self.dt_nom
+        g = 0.05 if 0.05 > g else g
+        m = self.cfg.max_imu_dt
+        return g if g < m else m
 
     def _time_step(self, t: float, s: ImuSample, gap: float) -> tuple[float | None, int] | None:
         """(dt, flags) of a sample at t (gap: _gap_limit()), None for a sample to skip. A clock
