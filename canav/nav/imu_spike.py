@@ -103,7 +103,8 @@ class _Axes:
             self.ref = v
             return False
         x0, x1, x2 = v
-        e0, e1, e2 = abs(x0 - ref[0]), abs(x1 - ref[1]), abs(x2 - ref[2])
+        r0, r1, r2 = ref
+        e0, e1, e2 = abs(x0 - r0), abs(x1 - r1), abs(x2 - r2)
         if self.ready:
             lj = self.jump * dt
             l0, l1, l2 = self.lim
@@ -121,11 +122,12 @@ class _Axes:
         self.ref = v
         self.rejected = None
         self.run = 0
-        self.n_since += 1
-        if self.n_since >= self.EVERY or (not self.ready and len(self.d0) >= self.min_window):
-            self.n_since = 0
+        n = self.n_since + 1
+        if n >= self.EVERY or (not self.ready and len(self.d0) >= self.min_window):
+            n = 0
             if len(self.d0) >= self.min_window:
                 self._spread()
+        self.n_since = n
         return False
 
 
