@@ -42,7 +42,7 @@ def aligning_solution(t: float, state: NavState, flags: int, aligner, gnss_filte
     sol = blank_solution(t, state, navflag(flags), _SET_LATER[al.levelled, gf.initialised])
     if al.levelled:
         sol.roll, sol.pitch = float(al.roll), float(al.pitch)
-        sol.euler_std = np.array([al.roll_std, al.pitch_std, math.inf])
+        sol.euler_std = vec3(al.roll_std, al.pitch_std, math.inf)
     sol.gyro_bias = np.asarray(al.gyro_bias, dtype=float).copy()
     if gf.initialised:
         sol.fading_factor = float(gf.fading_factor)
