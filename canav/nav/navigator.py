@@ -68,6 +68,17 @@ _NF_STATIONARY = int(NavFlag.STATIONARY)
 _NF_TIME_JUMP = int(NavFlag.TIME_JUMP)
 _IF_DEGRADED = int(ImuFlag.GYRO_DEGRADED | ImuFlag.ACCEL_DEGRADED)
 
+# ImuFlag objects by value (IntFlag construction costs ~1 us per sample; they are immutable)
+_IMU_FLAGS: dict = {}
+
+
+def _imu_flag(v: int) -> ImuFlag:
+    """ImuFlag(v), one shared object per value."""
+    f = _IMU_FLAGS.get(v)
+    if f is None:
+        f = _IMU_FLAGS[v] = ImuFlag(v)
+    return f
+
 
 class Navigator(NavDiagnostics):
     """Samples one at a time in time order; `imu` returns a NavSolution every call.
@@ -185,8 +196,10 @@ class Navigator(NavDiagnostics):
             wmean = aid.propagate()
             aid.pseudo_measurements(t, wmean, self._stationary)
         # ---- GNSS fixes that were waiting for the IMU to reach their time
-        for f in self.fixes.due(t):
-            aid.apply_fix(f, t)
+        # (most samples have none: no generator for them)
+        if self.fixes.pending:
+            for f in self.fixes.due(t):
+                aid.apply_fix(f, t)
         # ---- speed
         if aid.speed_due(self._speed, t):
             aid.speed_update(self._speed, t)
@@ -198,10 +211,14 @@ class Navigator(NavDiagnostics):
 
     def _gap_limit(self) -> float:
         """A gap: more than 5 sample intervals (50 ms at 100 Hz), at most max_imu_dt."""
-        return min(self.cfg.max_imu_dt, max(5.0 * self.dt_nom, 0.05))
+        # min(max_imu_dt, max(5 dt_nom, 0.05)) exactly, without the calls (per IMU sample)
+        g = 5.0 * self.dt_nom
+        g = 0.05 if 0.05 > g else g
+        m = self.cfg.max_imu_dt
+        return g if g < m else m
 
-    def _time_step(self, t: float, s: ImuSample) -> tuple[float | None, int] | None:
-        """(dt, flags) of a sample at t, None for a sample to skip. A clock
+    def _time_step(self, t: float, s: ImuSample, gap: float) -> tuple[float | None, int] | None:
+        """(dt, flags) of a sample at t (gap: _gap_limit()), None for a sample to skip. A clock
         stepping back is re-based; a long silence is bridged, restarts the INS or
         (without GNSS meanwhile) is taken for a clock jump; a gap is flagged and
         the covariance opened either way."""
@@ -228,7 +245,7 @@ class Navigator(NavDiagnostics):
                 return None, flags
             self._rebase(t, forward=True, gap=dt)
             return self.dt_nom, flags | _NF_TIME_JUMP
-        if dt > self._gap_limit():
+        if dt > gap:
             return dt, flags | _NF_IMU_DEGRADED    # a gap: integrated over, covariance inflated
         self.dt_nom += 0.05 * (dt - self.dt_nom)
         return dt, flags
@@ -243,7 +260,7 @@ class Navigator(NavDiagnostics):
             self.stats["imu_skipped"] += 1
             return self._repeat(_NF_IMU_FAULT)
         gap = self._gap_limit()
-        step = self._time_step(t, s)
+        step = self._time_step(t, s, gap)
         if step is None:
             self.stats["imu_skipped"] += 1
             return self._repeat(_NF_TIME_JUMP)
@@ -260,7 +277,7 @@ class Navigator(NavDiagnostics):
         # ---- before the INS runs: alignment
         if self.ins is None:
             if chk.gyro_ok and chk.accel_ok:
-                self.aligner.add_imu(ImuSample(t, np.array(chk.gyro), np.array(chk.accel), ImuFlag(chk.imu_flags)))
+                self.aligner.add_imu(ImuSample(t, np.array(chk.gyro), np.array(chk.accel), _imu_flag(chk.imu_flags)))
                 self._w_raw_recent = chk.gyro
             else:
                 self.stats["imu_bad"] += 1

@@ -198,8 +198,14 @@ class StationaryDetector:
             return False
         # population (ddof 0) std and mean of each component over the window
         s1, s2, k = self._s1, self._s2, self._k
-        std = [math.sqrt(max((s2[i] - s1[i] * s1[i] / n) / n, 0.0)) for i in range(6)]
-        mean = [k[i] + s1[i] / n for i in range(6)]
+        # (a loop: a comprehension is a function call; 0.0 if 0.0 > v else v is max(v, 0.0)
+        # exactly, NaN and -0.0 too, without the call)
+        std = []
+        mean = []
+        for i in range(6):
+            v = (s2[i] - s1[i] * s1[i] / n) / n
+            std.append(math.sqrt(0.0 if 0.0 > v else v))
+            mean.append(k[i] + s1[i] / n)
         if not self._window_at_rest(std, mean):
             self._rest_mean = None        # moving by the window's own statistics: a new rest starts afresh
             return False
@@ -218,14 +224,16 @@ class StationaryDetector:
         # saying motion, or by a speed hint saying rest (speed_hint)
         ks = self.drift_sigmas * math.sqrt(2.0)
         md = self._mean_density
-        span = max(t - self._buf[0][0], 1e-6)
+        if md is None:      # the most noise a window at rest may have (it passed the std test)
+            sm_g, sm_a = self.gyro_std_max / math.sqrt(n), self.accel_std_max / math.sqrt(n)
+        else:
+            span = max(t - self._buf[0][0], 1e-6)
+            sm_g, sm_a = md[0] / math.sqrt(span), md[1] / math.sqrt(span)
+        # one tolerance per sensor (the same for its three axes)
+        tol_g = max(self.drift_gyro, ks * sm_g)
+        tol_a = max(self.drift_accel, ks * sm_a)
         for i in range(6):
-            if md is None:      # the most noise a window at rest may have (it passed the std test)
-                sm = (self.gyro_std_max if i < 3 else self.accel_std_max) / math.sqrt(n)
-            else:
-                sm = md[0 if i < 3 else 1] / math.sqrt(span)
-            tol = max(self.drift_gyro if i < 3 else self.drift_accel, ks * sm)
-            if abs(mean[i] - ref[i]) > tol:
+            if abs(mean[i] - ref[i]) > (tol_g if i < 3 else tol_a):
                 return False
         return True
 

@@ -39,6 +39,17 @@ SNAP_LAT, SNAP_LON, SNAP_H = 0, 1, 2
 SNAP_VEL = slice(3, 6)
 SNAP_Q = slice(6, 10)
 
+_empty = np.empty
+
+
+def vec3(x: float, y: float, z: float) -> np.ndarray:
+    """np.array([x, y, z]), built in place (~40 % faster: per-sample outputs)."""
+    v = _empty(3)
+    v[0] = x
+    v[1] = y
+    v[2] = z
+    return v
+
 
 class Strapdown:
     """Mechanisation of one IMU (position = the IMU's position)."""
@@ -96,7 +107,8 @@ class Strapdown:
         return np.array([self.vn, self.ve, self.vd])
 
     def dcm(self) -> np.ndarray:
-        return attitude.quat_to_dcm(self.q)
+        """C_b^n (attitude.quat_to_dcm of q, from the floats without the 4-array)."""
+        return attitude.quat_to_dcm((self.q0, self.q1, self.q2, self.q3))
 
     def dcm_rows(self) -> tuple:
         """C_b^n as nine floats (row major)."""
@@ -122,7 +134,9 @@ class Strapdown:
     def euler_from_rows(c: tuple) -> tuple[float, float, float]:
         """(roll, pitch, yaw) from dcm_rows() (the same arithmetic as euler(), for a
         caller that needs both)."""
-        pitch = math.asin(max(-1.0, min(1.0, -c[6])))
+        s = -c[6]
+        s = s if s < 1.0 else 1.0         # max(-1.0, min(1.0, s)) exactly, without the calls
+        pitch = math.asin(s if s > -1.0 else -1.0)
         roll = math.atan2(c[7], c[8])
         yaw = attitude.wrap_2pi(math.atan2(c[3], c[0]))
         return roll, pitch, yaw
@@ -141,18 +155,22 @@ class Strapdown:
 
     def rate_nb(self, w_ib, c: tuple) -> np.ndarray:
         """w_nb^b = w_ib^b - C_n^b w_in^n for the corrected rate w_ib and c = dcm_rows()."""
-        ie = self.earth_rate()
-        en = self.transport_rate()
-        inx, iny, inz = ie[0] + en[0], en[1], ie[2] + en[2]
-        return np.array([w_ib[0] - (c[0] * inx + c[3] * iny + c[6] * inz),
-                         w_ib[1] - (c[1] * inx + c[4] * iny + c[7] * inz),
-                         w_ib[2] - (c[2] * inx + c[5] * iny + c[8] * inz)])
+        # earth_rate() + transport_rate(), written out (the same operations): this runs per sample
+        lat = self.lat
+        rnh = self._rn + self.h
+        inx = _OM * math.cos(lat) + self.ve / rnh
+        iny = -self.vn / (self._rm + self.h)
+        inz = -_OM * math.sin(lat) + -self.ve * math.tan(lat) / rnh
+        return vec3(w_ib[0] - (c[0] * inx + c[3] * iny + c[6] * inz),
+                    w_ib[1] - (c[1] * inx + c[4] * iny + c[7] * inz),
+                    w_ib[2] - (c[2] * inx + c[5] * iny + c[8] * inz))
 
     def accel_ned(self, f_b, c: tuple) -> np.ndarray:
         """Acceleration C_b^n f^b + g^n (NED) for the corrected specific force f_b and c = dcm_rows()."""
-        return np.array([c[0] * f_b[0] + c[1] * f_b[1] + c[2] * f_b[2],
-                         c[3] * f_b[0] + c[4] * f_b[1] + c[5] * f_b[2],
-                         c[6] * f_b[0] + c[7] * f_b[1] + c[8] * f_b[2] + self.gravity])
+        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        return vec3(c[0] * fx + c[1] * fy + c[2] * fz,
+                    c[3] * fx + c[4] * fy + c[5] * fz,
+                    c[6] * fx + c[7] * fy + c[8] * fz + self._g)
 
     def reset_history(self) -> None:
         """Forget the previous interval (after a gap or a fault)."""
