@@ -109,31 +109,30 @@ def level_std(f_mean: np.ndarray, f_std: np.ndarray) -> tuple[float, float]:
     per-axis errors `f_std` [m/s^2] of the mean specific force (first order)."""
     f = np.asarray(f_mean, dtype=float).reshape(3)
     s = np.asarray(f_std, dtype=float).reshape(3)
-    fx, fy, fz = f
+    return _level_std_of(f[0], f[1], f[2], s[0], s[1], s[2])      # numpy scalars: never raise
+
+
+def _level_std_of(fx, fy, fz, s0, s1, s2) -> tuple[float, float]:
+    """The formula of level_std, on Python floats or numpy scalars alike."""
     r2 = fy * fy + fz * fz
     n2 = r2 + fx * fx
     r = math.sqrt(r2)
     # roll = atan2(-fy, -fz): d/dfy = -fz/r2... magnitude |fz|/r2 and |fy|/r2
-    roll_var = (fz * s[1]) ** 2 / r2**2 + (fy * s[2]) ** 2 / r2**2
+    roll_var = (fz * s1) ** 2 / r2**2 + (fy * s2) ** 2 / r2**2
     # pitch = atan2(fx, r): d/dfx = r/n2, d/dfy = -fx fy/(r n2), d/dfz = -fx fz/(r n2)
-    pitch_var = (r * s[0] / n2) ** 2 + (fx * fy * s[1] / (r * n2)) ** 2 + (fx * fz * s[2] / (r * n2)) ** 2
+    pitch_var = (r * s0 / n2) ** 2 + (fx * fy * s1 / (r * n2)) ** 2 + (fx * fz * s2 / (r * n2)) ** 2
     return math.sqrt(roll_var), math.sqrt(pitch_var)
 
 
 def _level_std(fx: float, fy: float, fz: float, s0: float, s1: float, s2: float) -> tuple[float, float]:
-    """level_std with Python floats (the aligner runs it on every sample at rest):
-    the same operations (numpy's scalar ** 2 and Python's both call the C
+    """level_std of Python floats (the aligner runs it on every sample at rest): the
+    same formula and operations (numpy's scalar ** 2 and Python's both call the C
     library's pow). Outside moderate magnitudes, where Python floats raise
-    (division by zero, overflow of **) and numpy scalars do not, level_std itself."""
-    r2 = fy * fy + fz * fz
-    if not (1e-20 < r2 and abs(fx) < 1e20 and abs(fy) < 1e20 and abs(fz) < 1e20
+    (division by zero, overflow of **) and numpy scalars do not, on numpy scalars."""
+    if not (1e-20 < fy * fy + fz * fz and abs(fx) < 1e20 and abs(fy) < 1e20 and abs(fz) < 1e20
             and 0.0 <= s0 < 1e20 and 0.0 <= s1 < 1e20 and 0.0 <= s2 < 1e20):
         return level_std(np.array([fx, fy, fz]), np.array([s0, s1, s2]))
-    n2 = r2 + fx * fx
-    r = math.sqrt(r2)
-    roll_var = (fz * s1) ** 2 / r2**2 + (fy * s2) ** 2 / r2**2
-    pitch_var = (r * s0 / n2) ** 2 + (fx * fy * s1 / (r * n2)) ** 2 + (fx * fz * s2 / (r * n2)) ** 2
-    return math.sqrt(roll_var), math.sqrt(pitch_var)
+    return _level_std_of(fx, fy, fz, s0, s1, s2)
 
 
 def level_from_specific_force_moving(f_b: np.ndarray, a_ned: np.ndarray, yaw: float,

@@ -102,6 +102,22 @@ def test_level_std_against_numeric_derivative():
     assert ps0 == pytest.approx(s[0] / G, rel=1e-12)
 
 
+
+def test_aligner_float_level_std_is_level_std_bit_for_bit():
+    """The aligner's per-sample form (Python floats) gives level_std's values
+    exactly, and at a degenerate input (no horizontal force) falls back to it
+    instead of raising."""
+    from canav.nav.alignment import _level_std
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        f = rng.normal(size=3) * rng.choice([1e-3, 1.0, 10.0, 1e4])
+        sd = np.abs(rng.normal(size=3)) * rng.choice([1e-6, 1e-2, 1.0])
+        assert _level_std(*(float(x) for x in f), *(float(x) for x in sd)) == level_std(f, sd)
+    with np.errstate(all="ignore"):
+        ref = level_std(np.zeros(3), np.ones(3))
+        got = _level_std(0.0, 0.0, 0.0, 1.0, 1.0, 1.0)
+    assert np.array_equal(np.array(got), np.array(ref), equal_nan=True)
+
 @given(st.floats(-0.8, 0.8), st.floats(-0.8, 0.8), st.floats(0, 2 * math.pi),
        st.floats(-2, 2), st.floats(-2, 2), st.floats(-1, 1))
 @settings(max_examples=200, deadline=None)
