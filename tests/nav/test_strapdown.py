@@ -112,3 +112,22 @@ def test_correct_applies_errors_with_the_documented_signs():
     assert np.allclose(ins.vel, [0.9, 2.2, 0.05])
     d = earth.geodetic_difference_ned(ins.lat, ins.lon, ins.h, LAT, LON, H)
     assert np.allclose(d, [-1.0, 2.0, -0.5], atol=1e-6)
+
+
+def test_solution_rates_and_acceleration_are_the_earth_and_transport_rate_formulas():
+    """rate_nb and accel_ned (written out for speed) against earth_rate(),
+    transport_rate(), the DCM and gravity, bit for bit."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q = attitude.euler_to_quat(*rng.uniform(-1.0, 1.0, 3))
+        ins = Strapdown(float(rng.uniform(-1.4, 1.4)), float(rng.uniform(-3, 3)), float(rng.uniform(-100, 3000)),
+                        rng.normal(size=3) * 10.0, q)
+        c = ins.dcm_rows()
+        w, f = rng.normal(size=3), rng.normal(size=3) * 5.0
+        ie, en = ins.earth_rate(), ins.transport_rate()
+        inx, iny, inz = ie[0] + en[0], en[1], ie[2] + en[2]
+        ref = [w[0] - (c[0] * inx + c[3] * iny + c[6] * inz), w[1] - (c[1] * inx + c[4] * iny + c[7] * inz),
+               w[2] - (c[2] * inx + c[5] * iny + c[8] * inz)]
+        assert list(ins.rate_nb(w, c)) == ref
+        assert list(ins.accel_ned(f, c)) == [c[0] * f[0] + c[1] * f[1] + c[2] * f[2], c[3] * f[0] + c[4] * f[1] + c[5] * f[2],
+                                             c[6] * f[0] + c[7] * f[1] + c[8] * f[2] + ins.gravity]
