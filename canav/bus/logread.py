@@ -18,6 +18,7 @@ import re
 import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from itertools import count, islice
 from pathlib import Path
 
 import can
@@ -29,6 +30,7 @@ _RE_PLAIN = re.compile(r"^\s*(?:\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+)?(\S+)\s+([0-
                        r"\s*((?:[0-9A-Fa-f]{2}\s*)*)$")
 
 TEXT_SUFFIXES = (".log", ".candump", ".txt", "")
+_AHEAD = 4096      # lines of a log file read at once
 
 
 class LogError(ValueError):
@@ -59,10 +61,12 @@ def parse_line(line: str) -> can.Message | None:
         if len(data) % 2:
             return None
         aid = int(cid, 16)
-        return can.Message(timestamp=float(ts), channel=chan, arbitration_id=aid & 0x1FFFFFFF,
-                           is_extended_id=len(cid) > 3, data=bytes.fromhex(data),
-                           is_remote_frame=bool(rtr), is_fd=bool(fd),
-                           is_error_frame=bool(aid & 0x20000000), check=False)   # CAN_ERR_FLAG
+        # positional arguments (timestamp, arbitration_id, is_extended_id, is_remote_frame,
+        # is_error_frame, channel, dlc, data, is_fd): half the cost of keywords; a bytearray
+        # data is kept as it is (check=False, the default)
+        return can.Message(float(ts), aid & 0x1FFFFFFF, len(cid) > 3, bool(rtr),
+                           bool(aid & 0x20000000), chan, None, bytearray.fromhex(data),   # CAN_ERR_FLAG
+                           bool(fd))
     m = _RE_PLAIN.match(line)
     if m:
         ts, chan, cid, _dlc, data = m.groups()
@@ -88,17 +92,34 @@ class ReadStats:
             self.first_bad.append((lineno, problem))
 
 
-def _text_lines(raw: Iterable[bytes], path: str) -> Iterator[tuple[int, str | None, bool]]:
-    """(line number, text or None when not UTF-8, ends with newline)."""
-    for i, b in enumerate(raw, 1):
-        nl = b.endswith(b"\n")
-        if b"\x00" in b:
-            yield i, None, nl          # NUL: binary, whatever decodes as UTF-8
-            continue
-        try:
-            yield i, b.decode("utf-8"), nl
-        except UnicodeDecodeError:
-            yield i, None, nl
+def _text_lines(raw: Iterable[bytes], path: str, ahead: int = 1) -> Iterator[tuple[int, str | None, bool]]:
+    """(line number, text or None when not UTF-8, ends with newline).
+
+    ahead: lines read at once. A file canav opened is read 4096 lines at a time; a
+    stream (a pipe from candump) a line at a time, so that each line is handed on as
+    soon as it arrives."""
+    lineno = 0
+    it = iter(raw)
+    while batch := list(islice(it, ahead)):
+        if ahead > 1:
+            blob = b"".join(batch)
+            if blob.isascii() and b"\x00" not in blob:
+                # the usual case, a batch of plain ASCII lines: checked in one go and
+                # handed on by zip (a generator step per line costs more than the check)
+                yield from zip(count(lineno + 1), [b.decode("ascii") for b in batch],
+                               [b.endswith(b"\n") for b in batch])
+                lineno += len(batch)
+                continue
+        for b in batch:
+            lineno += 1
+            nl = b.endswith(b"\n")
+            if b"\x00" in b:
+                yield lineno, None, nl          # NUL: binary, whatever decodes as UTF-8
+                continue
+            try:
+                yield lineno, b.decode("utf-8"), nl
+            except UnicodeDecodeError:
+                yield lineno, None, nl
 
 
 def _open_log(path: str | Path):
@@ -126,11 +147,12 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
     stats = stats if stats is not None else ReadStats()
     name = str(path)
     fh = None
+    ahead = 1
     if stream is None:
         fh = _open_log(path)
-        stream = fh
+        stream, ahead = fh, _AHEAD
     try:
-        for lineno, text, nl in _text_lines(stream, name):
+        for lineno, text, nl in _text_lines(stream, name, ahead):
             stats.lines = lineno
             if text is None:
                 stats.binary = True
@@ -175,7 +197,7 @@ def scan_candump(path: str | Path) -> ReadStats:
     name = str(path)
     fh = _open_log(path)
     with fh:
-        for lineno, text, nl in _text_lines(fh, name):
+        for lineno, text, nl in _text_lines(fh, name, _AHEAD):
             stats.lines = lineno
             if text is None:
                 raise LogError(name, "not text (a binary file, not a candump log)", lineno)
