@@ -25,6 +25,9 @@ import can
 
 # (1682437707.894858) can0 0CF02A80#F07D11223344FFFF   (candump -L; ## = CAN FD)
 _RE_L = re.compile(r"^\s*\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#(#?)([0-9A-Fa-f]*)(R?)(?:\s+[RT])?\s*$")
+# the lines canav and candump -L write, a subset of _RE_L's with the same groups but
+# for the CAN FD and remote-frame ones (fd, rtr empty), matched in half its time
+_RE_L_USUAL = re.compile(r"\(([0-9]+\.[0-9]*)\) (\S+) ([0-9A-Fa-f]{1,8})#([0-9A-Fa-f]*)(?: [RT])?\n?")
 # can0  0CF02A80   [8]  F0 7D 11 ...   (candump; optionally preceded by (timestamp))
 _RE_PLAIN = re.compile(r"^\s*(?:\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+)?(\S+)\s+([0-9A-Fa-f]{1,8})\s+\[(\d+)\]"
                        r"\s*((?:[0-9A-Fa-f]{2}\s*)*)$")
@@ -53,6 +56,14 @@ def _problem(line: str) -> str:
 
 def parse_line(line: str) -> can.Message | None:
     """One candump line (-L or default format) -> Message; None if it is not a frame."""
+    m = _RE_L_USUAL.fullmatch(line)
+    if m:
+        ts, chan, cid, data = m.groups()
+        if len(data) % 2:
+            return None
+        aid = int(cid, 16)
+        return can.Message(float(ts), aid & 0x1FFFFFFF, len(cid) > 3, False,       # as below
+                           bool(aid & 0x20000000), chan, None, bytearray.fromhex(data), False)
     m = _RE_L.match(line)
     if m:
         ts, chan, cid, fd, data, rtr = m.groups()
@@ -182,6 +193,9 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
 
 def _is_frame(text: str) -> bool:
     """parse_line(text) is not None, without building the Message (the line check)."""
+    m = _RE_L_USUAL.fullmatch(text)
+    if m:
+        return not len(m.group(4)) % 2
     m = _RE_L.match(text)
     if m:
         data = m.group(5)
