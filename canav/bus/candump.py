@@ -48,10 +48,21 @@ class CandumpWriter(can.CanutilsLogWriter):
         super().__init__(file, channel=channel, append=append, **kwargs)
 
     def on_message_received(self, msg: can.Message) -> None:
-        if msg.timestamp is not None:
-            # the parent's floor follows every frame, so no timestamp is changed
-            self.last_timestamp = msg.timestamp
-        super().on_message_received(msg)
+        t = msg.timestamp
+        if t is None or msg.is_error_frame or msg.is_remote_frame or msg.is_fd or not msg.is_extended_id:
+            if t is not None:
+                # the parent's floor follows every frame, so no timestamp is changed
+                self.last_timestamp = t
+            super().on_message_received(msg)
+            return
+        # a 29-bit classic data frame (all canav sends): the parent's line for it,
+        # written here in a third of the parent's time
+        self.last_timestamp = t
+        channel = msg.channel if msg.channel is not None else self.channel
+        if isinstance(channel, int) or (isinstance(channel, str) and channel.isdigit()):
+            channel = f"can{channel}"
+        self.file.write(f"({t:f}) {channel} {msg.arbitration_id:08X}#{msg.data.hex().upper()}"
+                        f"{' R' if msg.is_rx else ' T'}\n")
 
 
 # more than the bytes of a line without its data: "(" timestamp (< 1e15 s: 22) ") "
