@@ -191,6 +191,8 @@ class AddressClaimer:
         return self._claim_delay
 
     def tick(self, now: float) -> list[can.Message]:
+        if self.state is ClaimState.CLAIMED and self._cannot_due is None:
+            return []           # claimed, no timer running: every frame but a few
         out: list[can.Message] = []
         if self.state is ClaimState.REQUESTING and self._claim_due is not None and now >= self._claim_due:
             self._claim_due = None

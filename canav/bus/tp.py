@@ -146,6 +146,8 @@ class TransportReceiver:
 
     def expire(self, now: float) -> int:
         """Drop sessions past T1/T2 (connection mode: an Abort, reason 3, is queued)."""
+        if not self._bam and not self._cm:
+            return 0            # no session open: most calls
         n = 0
         for sa in [sa for sa, s in self._bam.items() if now - s.t_last > self.t1]:
             del self._bam[sa]
