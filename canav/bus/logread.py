@@ -28,6 +28,9 @@ _RE_L = re.compile(r"^\s*\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+(\S+)\s+([0-9A-Fa-f]{
 # the lines canav and candump -L write, a subset of _RE_L's with the same groups but
 # for the CAN FD and remote-frame ones (fd, rtr empty), matched in half its time
 _RE_L_USUAL = re.compile(r"\(([0-9]+\.[0-9]*)\) (\S+) ([0-9A-Fa-f]{1,8})#([0-9A-Fa-f]*)(?: [RT])?\n?")
+# lines of _RE_L_USUAL frames (an even number of hex digits), each ending in a newline:
+# a batch of the lines of a file checked at once (scan_candump)
+_RE_USUAL_LINES = re.compile(rb"(?:\([0-9]+\.[0-9]*\) \S+ [0-9A-Fa-f]{1,8}#(?:[0-9A-Fa-f]{2})*(?: [RT])?\n)*")
 # can0  0CF02A80   [8]  F0 7D 11 ...   (candump; optionally preceded by (timestamp))
 _RE_PLAIN = re.compile(r"^\s*(?:\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+)?(\S+)\s+([0-9A-Fa-f]{1,8})\s+\[(\d+)\]"
                        r"\s*((?:[0-9A-Fa-f]{2}\s*)*)$")
@@ -103,13 +106,14 @@ class ReadStats:
             self.first_bad.append((lineno, problem))
 
 
-def _text_lines(raw: Iterable[bytes], path: str, ahead: int = 1) -> Iterator[tuple[int, str | None, bool]]:
-    """(line number, text or None when not UTF-8, ends with newline).
+def _text_lines(raw: Iterable[bytes], path: str, ahead: int = 1,
+                first: int = 1) -> Iterator[tuple[int, str | None, bool]]:
+    """(line number from `first`, text or None when not UTF-8, ends with newline).
 
     ahead: lines read at once. A file canav opened is read 4096 lines at a time; a
     stream (a pipe from candump) a line at a time, so that each line is handed on as
     soon as it arrives."""
-    lineno = 0
+    lineno = first - 1
     it = iter(raw)
     while batch := list(islice(it, ahead)):
         if ahead > 1:
@@ -211,19 +215,26 @@ def scan_candump(path: str | Path) -> ReadStats:
     name = str(path)
     fh = _open_log(path)
     with fh:
-        for lineno, text, nl in _text_lines(fh, name, _AHEAD):
-            stats.lines = lineno
-            if text is None:
-                raise LogError(name, "not text (a binary file, not a candump log)", lineno)
-            if _is_frame(text):
-                stats.frames += 1
+        for batch in iter(lambda: list(islice(fh, _AHEAD)), []):
+            blob = b"".join(batch)
+            if blob.isascii() and b"\x00" not in blob and _RE_USUAL_LINES.fullmatch(blob):
+                # every line a usual frame line, checked by one match (the usual case)
+                stats.frames += len(batch)
+                stats.lines += len(batch)
                 continue
-            s = text.strip()
-            if not s or s.startswith("#"):
-                continue
-            if nl:
-                raise LogError(name, _problem(text), lineno)
-            stats.note(lineno, f"incomplete last line (the log was cut?): {s[:40]!r}")
+            for lineno, text, nl in _text_lines(batch, name, len(batch), first=stats.lines + 1):
+                stats.lines = lineno
+                if text is None:
+                    raise LogError(name, "not text (a binary file, not a candump log)", lineno)
+                if _is_frame(text):
+                    stats.frames += 1
+                    continue
+                s = text.strip()
+                if not s or s.startswith("#"):
+                    continue
+                if nl:
+                    raise LogError(name, _problem(text), lineno)
+                stats.note(lineno, f"incomplete last line (the log was cut?): {s[:40]!r}")
     if stats.frames == 0:
         raise LogError(name, "empty: no CAN frames" if stats.lines == 0 and not stats.bad
                        else "no candump frames in the file")
