@@ -176,11 +176,13 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
                     raise LogError(name, problem, lineno)
                 stats.note(lineno, problem)
                 continue
-            s = text.strip()
-            if not s or s.startswith("#"):
-                continue
+            if text[:1] != "(":         # a candump -L frame: neither blank nor a comment
+                s = text.strip()
+                if not s or s.startswith("#"):
+                    continue
             msg = parse_line(text)
             if msg is None:
+                s = text.strip()
                 problem = _problem(text)
                 if strict and nl:
                     raise LogError(name, problem, lineno)
