@@ -18,17 +18,25 @@ import re
 import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from itertools import count, islice
 from pathlib import Path
 
 import can
 
 # (1682437707.894858) can0 0CF02A80#F07D11223344FFFF   (candump -L; ## = CAN FD)
 _RE_L = re.compile(r"^\s*\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#(#?)([0-9A-Fa-f]*)(R?)(?:\s+[RT])?\s*$")
+# the lines canav and candump -L write, a subset of _RE_L's with the same groups but
+# for the CAN FD and remote-frame ones (fd, rtr empty), matched in half its time
+_RE_L_USUAL = re.compile(r"\(([0-9]+\.[0-9]*)\) (\S+) ([0-9A-Fa-f]{1,8})#([0-9A-Fa-f]*)(?: [RT])?\n?")
+# lines of _RE_L_USUAL frames (an even number of hex digits), each ending in a newline:
+# a batch of the lines of a file checked at once (scan_candump)
+_RE_USUAL_LINES = re.compile(rb"(?:\([0-9]+\.[0-9]*\) \S+ [0-9A-Fa-f]{1,8}#(?:[0-9A-Fa-f]{2})*(?: [RT])?\n)*")
 # can0  0CF02A80   [8]  F0 7D 11 ...   (candump; optionally preceded by (timestamp))
 _RE_PLAIN = re.compile(r"^\s*(?:\(\s*([0-9]+(?:\.[0-9]*)?)\s*\)\s+)?(\S+)\s+([0-9A-Fa-f]{1,8})\s+\[(\d+)\]"
                        r"\s*((?:[0-9A-Fa-f]{2}\s*)*)$")
 
 TEXT_SUFFIXES = (".log", ".candump", ".txt", "")
+_AHEAD = 4096      # lines of a log file read at once
 
 
 class LogError(ValueError):
@@ -51,6 +59,14 @@ def _problem(line: str) -> str:
 
 def parse_line(line: str) -> can.Message | None:
     """One candump line (-L or default format) -> Message; None if it is not a frame."""
+    m = _RE_L_USUAL.fullmatch(line)
+    if m:
+        ts, chan, cid, data = m.groups()
+        if len(data) % 2:
+            return None
+        aid = int(cid, 16)
+        return can.Message(float(ts), aid & 0x1FFFFFFF, len(cid) > 3, False,       # as below
+                           bool(aid & 0x20000000), chan, None, bytearray.fromhex(data), False)
     m = _RE_L.match(line)
     if m:
         ts, chan, cid, fd, data, rtr = m.groups()
@@ -59,10 +75,12 @@ def parse_line(line: str) -> can.Message | None:
         if len(data) % 2:
             return None
         aid = int(cid, 16)
-        return can.Message(timestamp=float(ts), channel=chan, arbitration_id=aid & 0x1FFFFFFF,
-                           is_extended_id=len(cid) > 3, data=bytes.fromhex(data),
-                           is_remote_frame=bool(rtr), is_fd=bool(fd),
-                           is_error_frame=bool(aid & 0x20000000), check=False)   # CAN_ERR_FLAG
+        # positional arguments (timestamp, arbitration_id, is_extended_id, is_remote_frame,
+        # is_error_frame, channel, dlc, data, is_fd): half the cost of keywords; a bytearray
+        # data is kept as it is (check=False, the default)
+        return can.Message(float(ts), aid & 0x1FFFFFFF, len(cid) > 3, bool(rtr),
+                           bool(aid & 0x20000000), chan, None, bytearray.fromhex(data),   # CAN_ERR_FLAG
+                           bool(fd))
     m = _RE_PLAIN.match(line)
     if m:
         ts, chan, cid, _dlc, data = m.groups()
@@ -88,17 +106,35 @@ class ReadStats:
             self.first_bad.append((lineno, problem))
 
 
-def _text_lines(raw: Iterable[bytes], path: str) -> Iterator[tuple[int, str | None, bool]]:
-    """(line number, text or None when not UTF-8, ends with newline)."""
-    for i, b in enumerate(raw, 1):
-        nl = b.endswith(b"\n")
-        if b"\x00" in b:
-            yield i, None, nl          # NUL: binary, whatever decodes as UTF-8
-            continue
-        try:
-            yield i, b.decode("utf-8"), nl
-        except UnicodeDecodeError:
-            yield i, None, nl
+def _text_lines(raw: Iterable[bytes], path: str, ahead: int = 1,
+                first: int = 1) -> Iterator[tuple[int, str | None, bool]]:
+    """(line number from `first`, text or None when not UTF-8, ends with newline).
+
+    ahead: lines read at once. A file canav opened is read 4096 lines at a time; a
+    stream (a pipe from candump) a line at a time, so that each line is handed on as
+    soon as it arrives."""
+    lineno = first - 1
+    it = iter(raw)
+    while batch := list(islice(it, ahead)):
+        if ahead > 1:
+            blob = b"".join(batch)
+            if blob.isascii() and b"\x00" not in blob:
+                # the usual case, a batch of plain ASCII lines: checked in one go and
+                # handed on by zip (a generator step per line costs more than the check)
+                yield from zip(count(lineno + 1), [b.decode("ascii") for b in batch],
+                               [b.endswith(b"\n") for b in batch])
+                lineno += len(batch)
+                continue
+        for b in batch:
+            lineno += 1
+            nl = b.endswith(b"\n")
+            if b"\x00" in b:
+                yield lineno, None, nl          # NUL: binary, whatever decodes as UTF-8
+                continue
+            try:
+                yield lineno, b.decode("utf-8"), nl
+            except UnicodeDecodeError:
+                yield lineno, None, nl
 
 
 def _open_log(path: str | Path):
@@ -126,11 +162,12 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
     stats = stats if stats is not None else ReadStats()
     name = str(path)
     fh = None
+    ahead = 1
     if stream is None:
         fh = _open_log(path)
-        stream = fh
+        stream, ahead = fh, _AHEAD
     try:
-        for lineno, text, nl in _text_lines(stream, name):
+        for lineno, text, nl in _text_lines(stream, name, ahead):
             stats.lines = lineno
             if text is None:
                 stats.binary = True
@@ -139,11 +176,13 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
                     raise LogError(name, problem, lineno)
                 stats.note(lineno, problem)
                 continue
-            s = text.strip()
-            if not s or s.startswith("#"):
-                continue
+            if text[:1] != "(":         # a candump -L frame: neither blank nor a comment
+                s = text.strip()
+                if not s or s.startswith("#"):
+                    continue
             msg = parse_line(text)
             if msg is None:
+                s = text.strip()
                 problem = _problem(text)
                 if strict and nl:
                     raise LogError(name, problem, lineno)
@@ -160,6 +199,9 @@ def candump_frames(path: str | Path, strict: bool = True, stats: ReadStats | Non
 
 def _is_frame(text: str) -> bool:
     """parse_line(text) is not None, without building the Message (the line check)."""
+    m = _RE_L_USUAL.fullmatch(text)
+    if m:
+        return not len(m.group(4)) % 2
     m = _RE_L.match(text)
     if m:
         data = m.group(5)
@@ -175,19 +217,26 @@ def scan_candump(path: str | Path) -> ReadStats:
     name = str(path)
     fh = _open_log(path)
     with fh:
-        for lineno, text, nl in _text_lines(fh, name):
-            stats.lines = lineno
-            if text is None:
-                raise LogError(name, "not text (a binary file, not a candump log)", lineno)
-            if _is_frame(text):
-                stats.frames += 1
+        for batch in iter(lambda: list(islice(fh, _AHEAD)), []):
+            blob = b"".join(batch)
+            if blob.isascii() and b"\x00" not in blob and _RE_USUAL_LINES.fullmatch(blob):
+                # every line a usual frame line, checked by one match (the usual case)
+                stats.frames += len(batch)
+                stats.lines += len(batch)
                 continue
-            s = text.strip()
-            if not s or s.startswith("#"):
-                continue
-            if nl:
-                raise LogError(name, _problem(text), lineno)
-            stats.note(lineno, f"incomplete last line (the log was cut?): {s[:40]!r}")
+            for lineno, text, nl in _text_lines(batch, name, len(batch), first=stats.lines + 1):
+                stats.lines = lineno
+                if text is None:
+                    raise LogError(name, "not text (a binary file, not a candump log)", lineno)
+                if _is_frame(text):
+                    stats.frames += 1
+                    continue
+                s = text.strip()
+                if not s or s.startswith("#"):
+                    continue
+                if nl:
+                    raise LogError(name, _problem(text), lineno)
+                stats.note(lineno, f"incomplete last line (the log was cut?): {s[:40]!r}")
     if stats.frames == 0:
         raise LogError(name, "empty: no CAN frames" if stats.lines == 0 and not stats.bad
                        else "no candump frames in the file")
