@@ -89,3 +89,31 @@ def test_first_file_continues_and_no_backups(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bus.log"]
     with pytest.raises(ValueError):
         RotatingCandump(f, max_bytes=0, backups=1)
+
+
+def test_the_direct_line_is_python_cans_line(tmp_path):
+    """CandumpWriter writes the line of a 29-bit data frame itself: the same text as
+    python-can's CanutilsLogWriter for every channel form, direction and length (and
+    the other kinds of frame through python-can), on increasing timestamps where the
+    parent changes none."""
+    frames = []
+    t = 1_700_000_000.0
+    for i, chan in enumerate((None, 0, 3, "1", "vcan0", "can2")):
+        for n in range(9):
+            t += 0.0137 * (i + 1) + n * 1e-6
+            frames.append(can.Message(timestamp=t, arbitration_id=(0x18EF0000 + 97 * n + i) & 0x1FFFFFFF,
+                                      data=bytes(range(n)), is_extended_id=True, is_rx=bool(n % 2), channel=chan))
+    t += 1.0
+    frames += [can.Message(timestamp=t, arbitration_id=0x123, data=b"\x01", is_extended_id=False),
+               can.Message(timestamp=t + 0.1, arbitration_id=0x18EEFF00, is_remote_frame=True, is_extended_id=True),
+               can.Message(timestamp=t + 0.2, is_error_frame=True),
+               can.Message(timestamp=t + 0.3, arbitration_id=0x0CF00400, data=bytes(12), is_fd=True, is_extended_id=True)]
+    ours, ref = tmp_path / "ours.log", tmp_path / "ref.log"
+    w, p = CandumpWriter(ours, channel="can7"), can.CanutilsLogWriter(str(ref), channel="can7")
+    for m in frames:
+        w.on_message_received(m)
+        p.on_message_received(m)
+    w.stop()
+    p.stop()
+    assert ours.read_text().splitlines() == ref.read_text().splitlines()
+    assert len(ref.read_text().splitlines()) == len(frames)
