@@ -237,13 +237,7 @@ class _Moments:
         n = self.n
         if n < 2:
             return [0.0, 0.0, 0.0]
-        # a loop (a comprehension is a function call), and 0.0 if 0.0 > var else var:
-        # max(var, 0.0) exactly (NaN and -0.0 too) without the call; 2.4x faster
-        out = []
-        for v, q in zip(self.s, self.ss):
-            var = (q - v * v / n) / (n - 1)
-            out.append(math.sqrt(0.0 if 0.0 > var else var))
-        return out
+        return [math.sqrt(max((q - v * v / n) / (n - 1), 0.0)) for v, q in zip(self.s, self.ss)]
 
     @property
     def mean(self) -> np.ndarray:

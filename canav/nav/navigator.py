@@ -31,6 +31,7 @@ Pure numerics: no I/O, no asyncio, no CAN. Never sees the simulator's truth.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -68,16 +69,8 @@ _NF_STATIONARY = int(NavFlag.STATIONARY)
 _NF_TIME_JUMP = int(NavFlag.TIME_JUMP)
 _IF_DEGRADED = int(ImuFlag.GYRO_DEGRADED | ImuFlag.ACCEL_DEGRADED)
 
-# ImuFlag objects by value (IntFlag construction costs ~1 us per sample; they are immutable)
-_IMU_FLAGS: dict = {}
-
-
-def _imu_flag(v: int) -> ImuFlag:
-    """ImuFlag(v), one shared object per value."""
-    f = _IMU_FLAGS.get(v)
-    if f is None:
-        f = _IMU_FLAGS[v] = ImuFlag(v)
-    return f
+# ImuFlag(v), one shared object per value (as solution.navflag)
+_imu_flag = functools.cache(ImuFlag)
 
 
 class Navigator(NavDiagnostics):
@@ -211,11 +204,7 @@ class Navigator(NavDiagnostics):
 
     def _gap_limit(self) -> float:
         """A gap: more than 5 sample intervals (50 ms at 100 Hz), at most max_imu_dt."""
-        # min(max_imu_dt, max(5 dt_nom, 0.05)) exactly, without the calls (per IMU sample)
-        g = 5.0 * self.dt_nom
-        g = 0.05 if 0.05 > g else g
-        m = self.cfg.max_imu_dt
-        return g if g < m else m
+        return min(self.cfg.max_imu_dt, max(5.0 * self.dt_nom, 0.05))
 
     def _time_step(self, t: float, s: ImuSample, gap: float) -> tuple[float | None, int] | None:
         """(dt, flags) of a sample at t (gap: _gap_limit()), None for a sample to skip. A clock

@@ -165,16 +165,13 @@ class StationaryNoiseMeter:
     @property
     def timeout(self) -> float:
         """s without a hint after which there is no recent hint."""
-        # max(hint_timeout, TIMEOUT_INTERVALS * hint_dt) exactly, without the call (per IMU sample)
-        t, h = self.hint_timeout, self.TIMEOUT_INTERVALS * self._hint_dt
-        return h if h > t else t
+        return max(self.hint_timeout, self.TIMEOUT_INTERVALS * self._hint_dt)
 
     @property
     def guard_time(self) -> float:
         """s held back at each end of a stand: `guard`, and at least 1.5 hint
         intervals (a start between two 1 Hz hints is seen only at the next one)."""
-        g, h = self.guard, 1.5 * self._hint_dt
-        return h if h > g else g          # max(g, h) exactly, without the call
+        return max(self.guard, 1.5 * self._hint_dt)
 
     def speed_hint(self, t: float, speed: float) -> None:
         if not (math.isfinite(t) and math.isfinite(speed)):

@@ -94,10 +94,8 @@ class RateEstimator:
         n = self.n
         sx = self.sx
         xe = t - self._t0
-        nsxx = n * self.sxx
-        den = nsxx - sx * sx
-        # (nsxx if nsxx > 1.0 else 1.0: max(1.0, nsxx) exactly, without the call)
-        if n < 2 or den <= 1e-12 * (nsxx if nsxx > 1.0 else 1.0):
+        den = n * self.sxx - sx * sx
+        if n < 2 or den <= 1e-12 * max(1.0, n * self.sxx):
             return w
         sy, sxy = self.sy, self.sxy
         b0 = (n * sxy[0] - sx * sy[0]) / den

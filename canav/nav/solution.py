@@ -9,6 +9,7 @@ FRD with respect to NED; body rates are bias-corrected w_nb^b ~ w_ib^b [rad/s].
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
 
@@ -81,16 +82,9 @@ class NavSolution:
 # ---------------------------------------------------------------------------
 # Building solutions on the per-sample path
 
-# NavFlag objects by value (IntFlag construction costs ~1 us per solution; they are immutable)
-_NAVFLAGS: dict = {}
-
-
-def navflag(v: int) -> NavFlag:
-    """NavFlag(v), one shared object per value."""
-    f = _NAVFLAGS.get(v)
-    if f is None:
-        f = _NAVFLAGS[v] = NavFlag(v)
-    return f
+# NavFlag(v), one shared object per value (IntFlag construction costs ~1 us per
+# solution; flags are immutable)
+navflag = functools.cache(NavFlag)
 
 
 # The navigator builds NavSolution positionally (keyword arguments cost ~2.5 us

@@ -198,14 +198,8 @@ class StationaryDetector:
             return False
         # population (ddof 0) std and mean of each component over the window
         s1, s2, k = self._s1, self._s2, self._k
-        # (a loop: a comprehension is a function call; 0.0 if 0.0 > v else v is max(v, 0.0)
-        # exactly, NaN and -0.0 too, without the call)
-        std = []
-        mean = []
-        for i in range(6):
-            v = (s2[i] - s1[i] * s1[i] / n) / n
-            std.append(math.sqrt(0.0 if 0.0 > v else v))
-            mean.append(k[i] + s1[i] / n)
+        std = [math.sqrt(max((s2[i] - s1[i] * s1[i] / n) / n, 0.0)) for i in range(6)]
+        mean = [k[i] + s1[i] / n for i in range(6)]
         if not self._window_at_rest(std, mean):
             self._rest_mean = None        # moving by the window's own statistics: a new rest starts afresh
             return False

@@ -134,9 +134,7 @@ class Strapdown:
     def euler_from_rows(c: tuple) -> tuple[float, float, float]:
         """(roll, pitch, yaw) from dcm_rows() (the same arithmetic as euler(), for a
         caller that needs both)."""
-        s = -c[6]
-        s = s if s < 1.0 else 1.0         # max(-1.0, min(1.0, s)) exactly, without the calls
-        pitch = math.asin(s if s > -1.0 else -1.0)
+        pitch = math.asin(max(-1.0, min(1.0, -c[6])))
         roll = math.atan2(c[7], c[8])
         yaw = attitude.wrap_2pi(math.atan2(c[3], c[0]))
         return roll, pitch, yaw
