@@ -304,7 +304,10 @@ def consistency(pr: PipeRun, mask) -> dict:
 
 def rejected_good_runs(pr: PipeRun) -> list[float]:
     """Spans [s] of consecutive rejected position fixes whose simulated error
-    was good (within 3 sigma of the simulated noise)."""
+    was good (within 3 sigma of the simulated noise): last - first + one fix
+    interval, in the simulated fixes' own times (the records' times are the
+    pipeline's, receive time less the latency estimate, which moves during a run:
+    4 fixes at 4 Hz measured 1.00000015 s)."""
     run = pr.run
     g = run.gnss_truth
     tm_true, err = g["t_meas"], g["error"]
@@ -332,8 +335,8 @@ def rejected_good_runs(pr: PipeRun) -> list[float]:
         bad_reject = (not acc[k]) and good[j[k]]
         if bad_reject:
             if start is None:
-                start = tm[k]
-            last = tm[k]
+                start = float(tm_true[j[k]])
+            last = float(tm_true[j[k]])
         elif start is not None:
             runs.append(last - start + interval)
             start = None

@@ -27,6 +27,7 @@ import numpy as np
 
 from canav.nav import attitude, measurements as M
 from canav.nav.adaptive_noise import InnovationScaler
+from canav.nav.course_turn import CourseTurn
 from canav.nav.gating import fix_agrees, reacquire_covariance
 from canav.nav.input_rotation import vehicle_attitude_map
 from canav.nav.innovation_monitor import InnovationMonitor
@@ -83,6 +84,7 @@ class InsAiding:
         # GNSS latency estimate [s] subtracted from every fix's t_meas
         self.tau_gnss = float(cfg.latency_init) if layout.latency is not None else 0.0
         self.latency_active = cfg.latency_start_turn_rate <= 0.0   # (else: from the first turn on)
+        self.course = CourseTurn(cfg.latency_turn_window)           # the GNSS velocity's turn (the consider rule)
         self.r_scale = {k: InnovationScaler(cfg.adaptive_window, cfg.adaptive_max_scale)
                         for k in ("position", "attitude", "nhc", "speed")}
         self.ins = None
@@ -120,6 +122,7 @@ class InsAiding:
         if math.isfinite(self.t_fix_used):
             self.t_fix_used += dt
         self.monitor.shift_time(dt)
+        self.course.shift_time(dt)
         self.att_holdoff_until += dt
         self.hold_until += dt
         self.att_next_t += dt
@@ -289,14 +292,27 @@ class InsAiding:
         return None if abs(self.turn_rate(t)) >= c.latency_turn_rate else [i]
 
     def turn_rate(self, t: float) -> float:
-        """The INS heading's mean rate of change over the latency_turn_window before t
-        [rad/s] (from the state history; the mean gyro rate where the history does not
-        reach back so far)."""
+        """How fast the vehicle's velocity turns over the latency_turn_window before t
+        [rad/s]: the INS heading's change (from the state history; the mean gyro rate
+        where the history does not reach back so far), confirmed by the GNSS
+        velocity's course where that can be read (canav.nav.course_turn: moving at
+        1.5 m/s or more, fixes taken): then the smaller of the two when they turn the
+        same way, else 0. Vibration aliased into the yaw gyro swings the INS heading by
+        degrees within a second, which on a slow road turn (2.4 deg/s) passed 3 deg/s;
+        the fixes' course does not swing with it (docs, "A turn is a turn of the
+        velocity")."""
         w = self.cfg.latency_turn_window
         a, b = self.history.at(t - w), self.history.at(t)
         if a is None or b is None:
-            return float(self.mean_rate()[Z])
-        return attitude.wrap_pi(attitude.quat_to_euler(b[SNAP_Q])[Z] - attitude.quat_to_euler(a[SNAP_Q])[Z]) / w
+            heading = float(self.mean_rate()[Z])
+        else:
+            heading = attitude.wrap_pi(attitude.quat_to_euler(b[SNAP_Q])[Z] - attitude.quat_to_euler(a[SNAP_Q])[Z]) / w
+        course = self.course.rate(t)
+        if course is None:
+            return heading
+        if course * heading <= 0.0:
+            return 0.0
+        return course if abs(course) < abs(heading) else heading
 
     def _held_after_reacquire(self) -> list[int]:
         """Indices of the states beyond attitude, velocity and position. Right after a
@@ -486,6 +502,9 @@ class InsAiding:
         self.fix_method = f.method
         # the 12-state filter sees only fixes that passed the gate (docs: gating vs fading)
         self.gnss_filter.update(f, np.array([sh, sh, sv]))
+        if self.gnss_filter.initialised and self.gnss_filter.n_updates >= 3:
+            v = self.gnss_filter.velocity_ned
+            self.course.add(tm, float(v[N]), float(v[E]))
         if self.gnss_filter.initialised:
             self.detector.speed_hint(tm, self.gnss_filter.speed)
             self.noise.speed_hint(tm, self.gnss_filter.speed)

@@ -139,9 +139,11 @@ class NavConfig:
     # as a consider state 100 % on every seed (docs/derivations/noise-latency-mount.md)
     latency_turn_rate: float = 3.0 * _DEG   # rad/s
     # the turn rate that test reads is the INS heading's change over this window (from
-    # the state history, so at most history_length): a momentary mean gyro rate of a
-    # vibrating IMU, or one bad sample, passed 3 deg/s on a straight and let the
-    # straight's along-track offset into the latency (docs, "A turn is a turn of the heading")
+    # the state history, so at most history_length), confirmed by the GNSS velocity's
+    # course over the same window from 1.5 m/s on (the smaller of the two; 0 when they
+    # disagree): a momentary mean gyro rate of a vibrating IMU, or one bad sample,
+    # passed 3 deg/s on a straight, and the INS heading of an aliased yaw-gyro tone on a
+    # slow road turn (docs, "A turn is a turn of the heading", "... of the velocity")
     latency_turn_window: float = 1.0        # s
     latency_free_std: float = 0.0           # s, > 0: once the turns have brought its sigma below
                                             # this it is estimated from every measurement
