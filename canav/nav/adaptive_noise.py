@@ -177,3 +177,57 @@ class ProcessNoiseScaler:
             elif r < self.rho_low:
                 self.scale = max(1.0, self.scale / self.step_factor)
         return self.scale
+
+
+class CoastNoiseScaler:
+    """The IMU's white-noise power while the INS coasts, from the first fix after each gap.
+
+    ProcessNoiseScaler reads the error growth over one fix interval. An IMU error that
+    changes over seconds to tens of seconds (engine vibration aliased to within a
+    fraction of a hertz of DC acts as a wandering bias) hardly shows there and dominates
+    a 15 s GNSS gap: on the mismatched road the first fix after a gap lay at
+    (error / sigma)^2 = 3-30 (seed 9) and was rejected as an outlier until the
+    innovation monitor reacquired. The fix that ends a coast measures that growth. By
+    covariance matching over the gap ends (horizontal rows; a forgetting factor per
+    gap end), the power's scale while coasting is
+
+        s = clip( sum_k f^(K-k) (|z_k|^2 - tr R_k) / sum_k f^(K-k) tr(H P- H^T)_k / s_k, 1, max_scale )
+
+    with s_k the scale the k-th coast ran with: P's growth over a gap is the process
+    noise's, so tr(H P- H^T)_k / s_k is what the unscaled noise would have given (the
+    part P had when the gap began is small against it; counted as scaled, it makes s
+    smaller). The floor 1 keeps the measured or configured noise as the least assumed;
+    the first gap of a run is coasted with it. Derivation: docs/derivations/noise-latency-mount.md,
+    "Coasting noise from the gaps' ends".
+
+    Parameters
+    ----------
+    forget : weight of the earlier gap ends at each new one.
+    max_scale : ceiling of the power scale.
+    """
+
+    __slots__ = ("forget", "max_scale", "_num", "_den", "scale", "count")
+
+    def __init__(self, forget: float = 0.7, max_scale: float = 100.0) -> None:
+        self.forget = forget
+        self.max_scale = max_scale
+        self._num = self._den = 0.0
+        self.scale = 1.0
+        self.count = 0
+
+    def reset(self) -> None:
+        self._num = self._den = 0.0
+        self.scale = 1.0
+
+    def gap_end(self, z_h2: float, hph_h: float, r_h: float) -> None:
+        """The fix that ended a coast (taken by the gate, or by a reacquisition that
+        found the INS wrong): |z_h|^2, tr(H P- H^T) and tr R of its horizontal rows,
+        P- as predicted with the current scale."""
+        if not (math.isfinite(z_h2) and math.isfinite(hph_h) and math.isfinite(r_h) and hph_h > 0.0):
+            return
+        f = self.forget
+        self._num = f * self._num + (z_h2 - r_h)
+        self._den = f * self._den + hph_h / self.scale
+        self.count += 1
+        s = self._num / self._den
+        self.scale = self.max_scale if s > self.max_scale else (1.0 if s < 1.0 else s)

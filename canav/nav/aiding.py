@@ -85,6 +85,7 @@ class InsAiding:
         self.tau_gnss = float(cfg.latency_init) if layout.latency is not None else 0.0
         self.latency_active = cfg.latency_start_turn_rate <= 0.0   # (else: from the first turn on)
         self.course = CourseTurn(cfg.latency_turn_window)           # the GNSS velocity's turn (the consider rule)
+        self.coast_stood = False        # a zero-velocity update since the last fix taken
         self.r_scale = {k: InnovationScaler(cfg.adaptive_window, cfg.adaptive_max_scale)
                         for k in ("position", "attitude", "nhc", "speed")}
         self.ins = None
@@ -187,6 +188,11 @@ class InsAiding:
         dt, fn, wmean = ins.take_accumulated()
         if dt <= 0.0:
             return wmean
+        if self.noise.coast is not None:
+            # coasting: no fix taken for coast_adapt_after s (the scale learnt from the gaps' ends)
+            t_ins = self.history.span[1]
+            self.noise.set_coasting(kf, math.isfinite(self.t_fix_used)
+                                    and t_ins - self.t_fix_used >= self.cfg.coast_adapt_after)
         ok = kf.propagate(dt, ins.dcm(), fn, wmean, ins.vel, ins.lat, ins.h)
         if self.layout.gnss_bias is not None:
             self.corrections.decay_gnss_bias(dt, self.cfg.gnss_bias_tau)
@@ -395,17 +401,18 @@ class InsAiding:
         gate = c.gate_position * no_height
         nis = self.kf.nis(z, H, R)
         self.last_position_nis = nis
+        gap = self._coast_end(tm, z, H, R)
         if nis > gate:
             self._rejected(tm, nis, z)
             # an isolated outlier stays rejected; consecutive rejections that agree
             # with each other mean the filter (or the fixes as a whole) moved
             v = self.monitor.rejected(tm, z, R)
             if v is not None and v.consistent:
-                self._reacquire(v, f, tm, z, H, R, sh, sv)
+                self._reacquire(v, f, tm, z, H, R, sh, sv, gap)
             return
         v = self.monitor.passed(tm, z, R)        # a run of rejections: tested with this fix first
         if v is not None and v.consistent:
-            self._reacquire(v, f, tm, z, H, R, sh, sv)
+            self._reacquire(v, f, tm, z, H, R, sh, sv, gap)
             return
         if v is not None and nis > c.gate_position_in_run * no_height:
             # the rejections point their own ways (a burst) and this fix, grown under the
@@ -414,6 +421,8 @@ class InsAiding:
             self._rejected(tm, nis, z)
             return
         self.record("position", tm, nis, z.size, True, z)
+        if gap is not None:
+            self.noise.gap_end(*gap)
         self._fix_accepted(f, tm, sh, sv)
         # one update with the position rows and, when available, pitch and heading
         n_pos = z.size
@@ -444,12 +453,24 @@ class InsAiding:
             if Ra is not None:
                 self._adapt("attitude", tm, res, Ra, Ra_nom, slice(n_pos, None))
 
+    def _coast_end(self, tm: float, z, H, R) -> tuple | None:
+        """(|z_h|^2, tr(H P- H^T), tr R) of the horizontal rows when this fix ends a
+        coast of at least coast_adapt_learn s without a stop in it (a zero-velocity
+        update held the error; measured if the fix is taken), else None."""
+        c = self.cfg
+        if self.noise.coast is None or self.coast_stood or not (
+                math.isfinite(self.t_fix_used) and tm - self.t_fix_used >= c.coast_adapt_learn):
+            return None
+        Hh = H[:2]
+        hph = float(np.einsum("ij,jk,ik->", Hh, self.kf.P, Hh))
+        return float(z[0] * z[0] + z[1] * z[1]), hph, float(R[0] + R[1])
+
     def _rejected(self, tm: float, nis: float, z) -> None:
         self.record("position", tm, nis, z.size, False, z)
         self.stats["gnss_rejected"] += 1
         self.flags |= _NF_GNSS_OUTLIER
 
-    def _reacquire(self, v, f: GnssFix, tm: float, z, H, R, sh: float, sv: float) -> None:
+    def _reacquire(self, v, f: GnssFix, tm: float, z, H, R, sh: float, sv: float, gap=None) -> None:
         """The rejected fixes agree with each other: open the navigation
         covariance to what they show, take the fix and the drift of the rejected
         innovations as a measurement of the velocity error. When the 12-state filter
@@ -460,6 +481,10 @@ class InsAiding:
         c = self.cfg
         fl = c.reacquire_floor
         ins_wrong = fix_agrees(self.gnss_filter, f, sh)
+        if gap is not None:
+            # the end of a coast, measured before the covariance is opened (after a gap the
+            # 12-state filter's constant-jerk extrapolation is no judge of a jump of the fixes)
+            self.noise.gap_end(*gap)
         reacquire_covariance(self.kf.P, self.layout, v, sh, sv, self.ins.vel,
                              attitude.dcm_to_euler(self.ins.dcm())[2], fl.velocity,
                              fl.heading_ins_wrong if ins_wrong else fl.heading)
@@ -497,6 +522,7 @@ class InsAiding:
 
     def _fix_accepted(self, f: GnssFix, tm: float, sh: float, sv: float) -> None:
         self.monitor.accepted()
+        self.coast_stood = False
         self.stats["gnss_used"] += 1
         self.t_fix_used = max(self.t_fix_used, tm) if math.isfinite(self.t_fix_used) else tm
         self.fix_method = f.method
@@ -552,6 +578,7 @@ class InsAiding:
                                            c.zupt_sigma ** 2, var_rate)
             if self.update("zupt", t, z, H, R, 50.0).accepted:
                 self.stats["zupt"] += 1
+                self.coast_stood = True     # a stop in this coast: its end does not measure a free coast
         if c.nhc:
             coasting = t - self.t_fix_used > c.gnss_gap
             if coasting or t >= self.nhc_next_t - 1e-6:

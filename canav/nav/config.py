@@ -191,6 +191,17 @@ class NavConfig:
     q_adapt_rho_low: float = 0.25
     q_adapt_step: float = 1.25
     q_adapt_max_scale: float = 400.0
+    # while the INS coasts (no fix taken for coast_adapt_after s) the same white-noise
+    # power is scaled by what the ends of the earlier coasts showed (adaptive_noise.
+    # CoastNoiseScaler: covariance matching of the fix that ends each coast of at least
+    # coast_adapt_learn s, within [1, coast_adapt_max_scale]): an IMU error that wanders
+    # over seconds (vibration aliased near DC) hardly shows from one fix to the next and
+    # dominates a 15 s gap (docs/derivations/noise-latency-mount.md, "Coasting noise from
+    # the gaps' ends")
+    coast_adapt: bool = True
+    coast_adapt_after: float = 2.0          # s
+    coast_adapt_learn: float = 5.0          # s
+    coast_adapt_max_scale: float = 100.0
 
     imu: ImuNoiseConfig = field(default_factory=ImuNoiseConfig)
     init: InitialUncertainty = field(default_factory=InitialUncertainty)
@@ -297,8 +308,11 @@ class NavConfig:
             raise ValueError("cov_interval, max_imu_dt and coast_limit must be positive")
         if not (self.nhc_slip_gain >= 0 and self.nhc_slip_tau >= 0):
             raise ValueError("nhc_slip_gain and nhc_slip_tau must be >= 0")
-        require(self, positive=("gate_position", "gate_position_in_run", "latency_turn_window"),
+        require(self, positive=("gate_position", "gate_position_in_run", "latency_turn_window",
+                                "coast_adapt_after", "coast_adapt_learn"),
                 non_negative=("reacquire_hold",))
+        if self.coast_adapt_max_scale < 1.0:
+            raise ValueError(f"coast_adapt_max_scale: expected >= 1, got {self.coast_adapt_max_scale!r}")
         if self.latency_turn_window > self.history_length:
             raise ValueError(f"latency_turn_window: expected <= history_length ({self.history_length!r} s),"
                              f" got {self.latency_turn_window!r}")

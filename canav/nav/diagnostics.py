@@ -47,7 +47,8 @@ class NavDiagnostics:
 
     @property
     def process_noise_scale(self) -> float:
-        """The in-motion scale of the IMU's white-noise power (ProcessNoiseScaler; 1: none)."""
+        """The scale of the IMU's white-noise power in use (ProcessNoiseScaler's, times
+        CoastNoiseScaler's while the INS coasts; 1: none)."""
         return self.noise.scale
 
     @property

@@ -12,7 +12,9 @@ value (a floor), per sensor the largest axis (the filter's model is
 isotropic), capped at noise_*_max (docs/derivations/noise-latency-mount.md,
 "Noise from the data"). While driving, ProcessNoiseScaler scales that power
 up when the GNSS position innovations are correlated from one fix to the next
-(too little gain), and back down to it when they are white (cfg.q_adapt).
+(too little gain), and back down to it when they are white (cfg.q_adapt); while
+the INS coasts, CoastNoiseScaler scales it by what the fixes that ended the
+earlier coasts showed (cfg.coast_adapt).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import math
 
 import numpy as np
 
-from canav.nav.adaptive_noise import ProcessNoiseScaler
+from canav.nav.adaptive_noise import CoastNoiseScaler, ProcessNoiseScaler
 from canav.nav.noise_estimate import StationaryNoiseMeter, VibrationLevel
 
 
@@ -47,6 +49,8 @@ class MeasuredImuNoise:
         self.in_motion = ProcessNoiseScaler(cfg.adaptive_window, cfg.q_adapt_max_scale, cfg.q_adapt_rho_high,
                                             cfg.q_adapt_rho_low, cfg.q_adapt_step) if cfg.q_adapt else None
         self._floor = (self.gyro_noise, self.accel_noise)   # measured at rest, or configured
+        self.coast = CoastNoiseScaler(max_scale=cfg.coast_adapt_max_scale) if cfg.coast_adapt else None
+        self.coasting = False
 
     def add(self, t: float, dt: float | None, gyro: tuple, accel: tuple) -> None:
         """One usable, undegraded IMU sample in vehicle axes."""
@@ -67,8 +71,25 @@ class MeasuredImuNoise:
 
     @property
     def scale(self) -> float:
-        """The in-motion scale of the IMU's white-noise power in use (1: none)."""
-        return self.in_motion.scale if self.in_motion is not None else 1.0
+        """The scale of the IMU's white-noise power in use (1: none): in motion, times
+        the coasting scale while coasting."""
+        s = self.in_motion.scale if self.in_motion is not None else 1.0
+        if self.coasting:
+            s *= self.coast.scale
+        return s
+
+    def set_coasting(self, kf, coasting: bool) -> None:
+        """Whether the INS coasts now (no fix taken for coast_adapt_after s): the
+        filter's densities follow at once."""
+        coasting = bool(coasting) and self.coast is not None
+        if coasting != self.coasting:
+            self.coasting = coasting
+            self._set(kf)
+
+    def gap_end(self, z_h2: float, hph_h: float, r_h: float) -> None:
+        """The fix that ended a coast of at least coast_adapt_learn s (CoastNoiseScaler.gap_end)."""
+        if self.coast is not None:
+            self.coast.gap_end(z_h2, hph_h, r_h)
 
     def restart(self) -> None:
         """A new INS filter: the measured values are applied at once, the in-motion
@@ -78,6 +99,7 @@ class MeasuredImuNoise:
         self.gyro_noise, self.accel_noise = self.cfg.imu.gyro_noise, self.cfg.imu.accel_noise
         if self.in_motion is not None:
             self.in_motion.reset()
+        self.coasting = False
 
     def due(self, t: float) -> bool:
         return t >= self._next_t
