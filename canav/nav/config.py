@@ -313,6 +313,10 @@ class NavConfig:
                 non_negative=("reacquire_hold",))
         if self.coast_adapt_max_scale < 1.0:
             raise ValueError(f"coast_adapt_max_scale: expected >= 1, got {self.coast_adapt_max_scale!r}")
+        if self.coast_adapt_learn < self.coast_adapt_after:
+            # a coast learnt from must have run with the scale it is normalised by
+            raise ValueError(f"coast_adapt_learn: expected >= coast_adapt_after ({self.coast_adapt_after!r} s),"
+                             f" got {self.coast_adapt_learn!r}")
         if self.latency_turn_window > self.history_length:
             raise ValueError(f"latency_turn_window: expected <= history_length ({self.history_length!r} s),"
                              f" got {self.latency_turn_window!r}")

@@ -53,7 +53,7 @@ def test_the_scale_converges_to_the_power_the_gap_ends_show(k):
 
 
 @pytest.mark.parametrize("key,value", [("coast_adapt_max_scale", 0.5), ("coast_adapt_after", 0.0),
-                                       ("coast_adapt_learn", -1.0)])
+                                       ("coast_adapt_learn", -1.0), ("coast_adapt_learn", 1.0)])
 def test_bad_coasting_settings_are_refused_by_name(key, value):
     from canav.nav.config import NavConfig
     with pytest.raises(ValueError, match=key):
