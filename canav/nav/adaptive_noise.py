@@ -206,16 +206,11 @@ class CoastNoiseScaler:
     max_scale : ceiling of the power scale.
     """
 
-    __slots__ = ("forget", "max_scale", "_num", "_den", "scale", "count")
+    __slots__ = ("forget", "max_scale", "_num", "_den", "scale")
 
     def __init__(self, forget: float = 0.7, max_scale: float = 100.0) -> None:
         self.forget = forget
         self.max_scale = max_scale
-        self._num = self._den = 0.0
-        self.scale = 1.0
-        self.count = 0
-
-    def reset(self) -> None:
         self._num = self._den = 0.0
         self.scale = 1.0
 
@@ -228,6 +223,5 @@ class CoastNoiseScaler:
         f = self.forget
         self._num = f * self._num + (z_h2 - r_h)
         self._den = f * self._den + hph_h / self.scale
-        self.count += 1
         s = self._num / self._den
         self.scale = self.max_scale if s > self.max_scale else (1.0 if s < 1.0 else s)

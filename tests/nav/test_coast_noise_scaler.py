@@ -32,8 +32,6 @@ def test_floor_ceiling_and_bad_input():
     for bad in ((math.nan, 1.0, 0.0), (1.0, math.inf, 0.0), (1.0, 0.0, 0.0), (1.0, -1.0, 0.0)):
         c.gap_end(*bad)
         assert c.scale == 50.0
-    c.reset()
-    assert c.scale == 1.0
 
 
 @pytest.mark.parametrize("k", [1.0, 6.0, 30.0])
