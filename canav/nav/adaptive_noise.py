@@ -2,6 +2,8 @@
 
 `InnovationScaler`: the measurement noise R of a type, by covariance matching.
 `ProcessNoiseScaler`: the IMU's process noise, by the innovations' whiteness.
+`CoastNoiseScaler`: the IMU's white-noise power while coasting, from the gaps' ends.
+`fading_factor`, `coast_fading`: the navigation covariance faded at the fixes that end a coast.
 
 For a consistent filter the innovation z = H x + v of a measurement type has
 E[z z^T] = H P H^T + R. Over a window (an exponential one of time constant T)
@@ -225,3 +227,83 @@ class CoastNoiseScaler:
         self._den = f * self._den + hph_h / self.scale
         s = self._num / self._den
         self.scale = self.max_scale if s > self.max_scale else (1.0 if s < 1.0 else s)
+
+
+def fading_factor(z, S0, R, max_factor: float) -> float:
+    """The smallest scalar fading lambda >= 1 of H P H^T under which innovation z is
+    typical: z^T (lambda S0 + R)^-1 z = m, m = len(z) (1: already within it).
+
+    With R whitened away (u = R^-1/2 z, A = R^-1/2 S0 R^-1/2 = Q diag(a) Q^T) the NIS
+    is sum_i (Q^T u)_i^2 / (lambda a_i + 1), decreasing in lambda; the root is found by
+    bisection on log lambda within [1, max_factor]. Where S0 is isotropic (S0 = s I,
+    R = r I) it is the trace ratio of the paper's fading factor, eq. 19-21,
+    lambda = (|z|^2 / m - r) / s = tr(z z^T - R) / tr(S0). Unlike the trace ratio it
+    reads the innovation in the directions P predicts: after a coast P is long along
+    the track (the velocity error) and short across it, and an innovation across the
+    track of a tenth of the along-track sigma is far outside P while the traces agree
+    (road seed 10, 240 s: NIS 36 at a trace ratio of 0.1).
+
+    Parameters
+    ----------
+    z : the innovation (m).
+    S0 : H P- H^T (m x m).
+    R : the measurement noise variances (m), or a diagonal matrix (m x m).
+    max_factor : ceiling of lambda (>= 1).
+    """
+    z = np.asarray(z, dtype=float)
+    m = z.size
+    R = np.asarray(R, dtype=float)
+    Rd = R if R.ndim == 1 else np.diag(R)
+    if m == 0 or not (np.all(np.isfinite(z)) and np.all(np.isfinite(S0)) and np.all(Rd > 0.0)):
+        return 1.0
+    w = 1.0 / np.sqrt(Rd)                 # R diagonal (the fixes' R); a full R by its diagonal
+    A = np.asarray(S0, dtype=float) * np.outer(w, w)
+    a, Q = np.linalg.eigh(0.5 * (A + A.T))
+    c2 = (Q.T @ (z * w)) ** 2
+    a = np.maximum(a, 0.0)
+
+    def nis(lam: float) -> float:
+        return float(np.sum(c2 / (lam * a + 1.0)))
+
+    if nis(1.0) <= m:
+        return 1.0
+    if nis(max_factor) >= m:
+        return float(max_factor)
+    lo, hi = 0.0, math.log(max_factor)
+    for _ in range(40):                 # |log lambda| to 1e-12 of log(max_factor)
+        mid = 0.5 * (lo + hi)
+        if nis(math.exp(mid)) > m:
+            lo = mid
+        else:
+            hi = mid
+    return math.exp(hi)
+
+
+def coast_fading(P: np.ndarray, nav: slice, lam: float) -> float:
+    """Fade the navigation block of P (in place) by lambda (fading_factor).
+
+    P <- D P D with D = sqrt(lambda) on the rows and columns of `nav` (attitude,
+    velocity, position) and 1 elsewhere: the navigation variances times lambda, their
+    cross-covariances with the sensor states times sqrt(lambda), the sensor block kept
+    (a congruence: P stays symmetric positive semi-definite). After a coast the
+    position is mostly the growth of the attitude and velocity errors, so the whole
+    navigation block is opened together, keeping its correlations; the update then
+    corrects attitude and velocity from the fix in the proportions the model gives.
+
+    Parameters
+    ----------
+    P : the error-state covariance, faded in place.
+    nav : the navigation block's indices (StateLayout.span("att", "pos")).
+    lam : the fading factor (<= 1: P unchanged).
+
+    Returns
+    -------
+    float
+        The factor applied (1: P unchanged).
+    """
+    if not (math.isfinite(lam) and lam > 1.0):
+        return 1.0
+    r = math.sqrt(lam)
+    P[nav, :] *= r
+    P[:, nav] *= r
+    return lam

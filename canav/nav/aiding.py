@@ -26,14 +26,14 @@ import math
 import numpy as np
 
 from canav.nav import attitude, measurements as M
-from canav.nav.adaptive_noise import InnovationScaler
+from canav.nav.adaptive_noise import InnovationScaler, coast_fading, fading_factor
 from canav.nav.course_turn import CourseTurn
 from canav.nav.gating import fix_agrees, reacquire_covariance
 from canav.nav.input_rotation import vehicle_attitude_map
 from canav.nav.innovation_monitor import InnovationMonitor
 from canav.nav.lever_arm import antenna_velocity_in_turn
 from canav.nav.solution import NavFlag
-from canav.nav.state import D, E, N, X, Y, Z
+from canav.nav.state import D, E, N, NAV_FIRST, NAV_LAST, X, Y, Z
 from canav.nav.strapdown import SNAP_H, SNAP_LAT, SNAP_LON, SNAP_Q, SNAP_VEL
 from canav.samples import FixMethod, GnssFix, SpeedSample
 
@@ -68,6 +68,7 @@ class InsAiding:
                  direction_hint, mean_rate, rotation, noise, turn_body):
         self.cfg = cfg
         self.layout = layout
+        self._nav = layout.span(NAV_FIRST, NAV_LAST)   # attitude, velocity, position
         self.history = history
         self.gnss_filter = gnss_filter
         self.detector = detector
@@ -86,6 +87,9 @@ class InsAiding:
         self.latency_active = cfg.latency_start_turn_rate <= 0.0   # (else: from the first turn on)
         self.course = CourseTurn(cfg.latency_turn_window)           # the GNSS velocity's turn (the consider rule)
         self.coast_stood = False        # a zero-velocity update since the last fix taken
+        self.fading = 0                 # fixes left that may fade P after a coast's end (apply_fix)
+        self.t_zupt = -math.inf         # the last zero-velocity update taken
+        self.t_rejected = -math.inf     # t_meas of the last position fix rejected
         self.r_scale = {k: InnovationScaler(cfg.adaptive_window, cfg.adaptive_max_scale)
                         for k in ("position", "attitude", "nhc", "speed")}
         self.ins = None
@@ -110,6 +114,9 @@ class InsAiding:
         self.ins, self.kf, self.corrections, self.held = ins, kf, corrections, held
         self.t_fix_used = t_fix
         self.fix_method = fix_method
+        self.fading = 0
+        self.t_zupt = -math.inf
+        self.t_rejected = -math.inf
         self._cache = None
 
     def stop(self) -> None:
@@ -126,6 +133,8 @@ class InsAiding:
         self.course.shift_time(dt)
         self.att_holdoff_until += dt
         self.hold_until += dt
+        self.t_zupt += dt
+        self.t_rejected += dt
         self.att_next_t += dt
         self.nhc_next_t += dt
         self.speed_next_t += dt
@@ -399,9 +408,39 @@ class InsAiding:
         R = self._scaled("position", R_nom)
         no_height = 1.0 if f.height is not None else 0.85      # about chi2(2) / chi2(3) at the same level
         gate = c.gate_position * no_height
-        nis = self.kf.nis(z, H, R)
-        self.last_position_nis = nis
         gap = self._coast_end(tm, z, H, R)
+        coasted = math.isfinite(self.t_fix_used) and tm - self.t_fix_used >= c.coast_adapt_after
+        if c.coast_fade_max > 1.0 and coasted and self.t_rejected <= self.t_fix_used:
+            # a coast's end (no fix arrived, none rejected: a run of rejections is the innovation
+            # monitor's to judge): the first fix shows the position, the next the velocity
+            self.fading = 2
+        unfaded = None
+        if self.fading > 0:
+            # the fix ending a coast, the next, and each after them until one agrees with P:
+            # P faded to the fix's innovation (eq. 19-21), before the gate
+            lam = fading_factor(z, H @ self.kf.P @ H.T, R, c.coast_fade_max)
+            if lam > 1.0:
+                unfaded = self.kf.P.copy()
+                coast_fading(self.kf.P, self._nav, lam)
+                self._cache = None
+            self.fading = max(self.fading - 1, 1 if unfaded is not None else 0)
+        nis = self.kf.nis(z, H, R)
+        if nis > gate and tm - self.t_zupt <= c.pull_away_window and self._moved_from_rest(tm, z, R, cbn):
+            nis = self.kf.nis(z, H, R)
+        self.last_position_nis = nis
+        if unfaded is not None and nis > c.gate_position_in_run * no_height:
+            # faded to the ceiling and still far outside (a wild fix: another sensor's frame
+            # read as a position): not a coast's growth, P back as it was
+            self.kf.P[...] = unfaded
+            self._cache = None
+            unfaded = None
+            nis = self.kf.nis(z, H, R)
+            self.last_position_nis = nis
+        if unfaded is not None:
+            # as after a reacquisition: the navigation error is beyond the range the sensor
+            # states' correlations with it were built in; they are held
+            self.hold_until = max(self.hold_until, tm + c.reacquire_hold)
+            self.stats["coast_faded"] += 1
         if nis > gate:
             self._rejected(tm, nis, z)
             # an isolated outlier stays rejected; consecutive rejections that agree
@@ -461,11 +500,63 @@ class InsAiding:
         if self.noise.coast is None or self.coast_stood or not (
                 math.isfinite(self.t_fix_used) and tm - self.t_fix_used >= c.coast_adapt_learn):
             return None
+        return self._horizontal_terms(z, H, R)
+
+    def _horizontal_terms(self, z, H, R) -> tuple:
+        """(|z_h|^2, tr(H P- H^T), tr R) of a fix's horizontal rows."""
         Hh = H[:2]
         hph = float(np.einsum("ij,jk,ik->", Hh, self.kf.P, Hh))
         return float(z[0] * z[0] + z[1] * z[1]), hph, float(R[0] + R[1])
 
+    def _moved_from_rest(self, tm: float, z, R, cbn) -> bool:
+        """A fix beyond the gate within pull_away_window of a zero-velocity update: the
+        vehicle pulling away before the stationary detector sees it in a vibrating
+        IMU's window. The fix's displacement from the held INS
+        over the time since the last fix taken is a speed; beyond the detector's
+        speed-hint threshold (max(speed_hint_max, speed_hint_nsigma sigma)) it vetoes
+        rest (StationaryDetector.speed_hint) and the covariance the zero-velocity
+        updates shrank is opened to it: velocity by that speed, position by the
+        displacement, per horizontal axis. Else the next fixes, and the GNSS filter's
+        speed that would end the rest, stay rejected until the innovation monitor
+        reacquires (road, seed 7: 4 good fixes at each pull-away). A pull-away moves
+        the vehicle along its body x axis, forward or back, and at most as far as
+        pull_away_accel (from rest) carries it over pull_away_window: a fix displaced
+        across the axis beyond its noise (3 sigma plus 10 % of the displacement: sideslip,
+        heading error), or further, is not one (an outlier or a foreign frame's
+        position; 1 % foreign frames on a standing tractor put one 41 m off). Returns
+        whether P was opened."""
+        c = self.cfg
+        dt = tm - self.t_fix_used
+        if not (math.isfinite(dt) and dt > 0.0):
+            return False
+        d2 = float(z[0] * z[0] + z[1] * z[1])
+        d = math.sqrt(d2)
+        if d > 0.5 * c.pull_away_accel * c.pull_away_window ** 2:
+            return False
+        fn, fe = float(cbn[N, X]), float(cbn[E, X])          # body x in the horizontal plane
+        fh = math.hypot(fn, fe)
+        if not fh > 0.5:
+            return False
+        across = abs(float(z[N]) * fe - float(z[E]) * fn) / fh
+        if across > 3.0 * math.sqrt(max(float(R[N]), float(R[E]))) + 0.1 * d:
+            return False
+        sp = d / dt
+        sd = math.sqrt(float(R[0] + R[1])) / dt
+        hc = self.detector.cfg
+        if not sp > max(hc.speed_hint_max, hc.speed_hint_nsigma * sd):
+            return False
+        self.detector.speed_hint(tm, sp, sd)
+        L, P = self.layout, self.kf.P
+        for i in (N, E):
+            v, p = L.comp("vel", i), L.comp("pos", i)
+            P[v, v] += (float(z[i]) / dt) ** 2
+            P[p, p] += float(z[i]) ** 2
+        self._cache = None
+        self.stats["pull_away"] += 1
+        return True
+
     def _rejected(self, tm: float, nis: float, z) -> None:
+        self.t_rejected = tm
         self.record("position", tm, nis, z.size, False, z)
         self.stats["gnss_rejected"] += 1
         self.flags |= _NF_GNSS_OUTLIER
@@ -578,6 +669,7 @@ class InsAiding:
                                            c.zupt_sigma ** 2, var_rate)
             if self.update("zupt", t, z, H, R, 50.0).accepted:
                 self.stats["zupt"] += 1
+                self.t_zupt = t
                 self.coast_stood = True     # a stop in this coast: its end does not measure a free coast
         if c.nhc:
             coasting = t - self.t_fix_used > c.gnss_gap

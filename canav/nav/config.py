@@ -202,6 +202,20 @@ class NavConfig:
     coast_adapt_after: float = 2.0          # s
     coast_adapt_learn: float = 5.0          # s
     coast_adapt_max_scale: float = 100.0
+    # the fixes that end a coast (no fix taken for coast_adapt_after s and none rejected:
+    # the first, the next, and each after them while they fade): where the innovation lies outside what
+    # P predicted, the navigation block of P (attitude, velocity, position) is faded by the
+    # smallest lambda in [1, coast_fade_max] that makes its NIS its dimension (the
+    # paper's fading factor, eq. 19-21, read in P's directions), before the gate and the
+    # update (adaptive_noise.fading_factor; docs/derivations/noise-latency-mount.md,
+    # "Fading at a coast's end"); 1: off
+    coast_fade_max: float = 100.0
+    # a fix beyond the gate this soon after a zero-velocity update is tested as the vehicle
+    # pulling away before the stationary detector saw it: displaced along the body x axis,
+    # at most as far as pull_away_accel carries it over the window (aiding.InsAiding.
+    # _moved_from_rest)
+    pull_away_window: float = 2.0           # s
+    pull_away_accel: float = 3.0            # m/s^2, the most a vehicle pulls away with from rest
 
     imu: ImuNoiseConfig = field(default_factory=ImuNoiseConfig)
     init: InitialUncertainty = field(default_factory=InitialUncertainty)
@@ -309,10 +323,12 @@ class NavConfig:
         if not (self.nhc_slip_gain >= 0 and self.nhc_slip_tau >= 0):
             raise ValueError("nhc_slip_gain and nhc_slip_tau must be >= 0")
         require(self, positive=("gate_position", "gate_position_in_run", "latency_turn_window",
-                                "coast_adapt_after", "coast_adapt_learn"),
-                non_negative=("reacquire_hold",))
+                                "coast_adapt_after", "coast_adapt_learn", "pull_away_accel"),
+                non_negative=("reacquire_hold", "pull_away_window"))
         if self.coast_adapt_max_scale < 1.0:
             raise ValueError(f"coast_adapt_max_scale: expected >= 1, got {self.coast_adapt_max_scale!r}")
+        if not self.coast_fade_max >= 1.0:
+            raise ValueError(f"coast_fade_max: expected >= 1, got {self.coast_fade_max!r}")
         if self.coast_adapt_learn < self.coast_adapt_after:
             # a coast learnt from must have run with the scale it is normalised by
             raise ValueError(f"coast_adapt_learn: expected >= coast_adapt_after ({self.coast_adapt_after!r} s),"

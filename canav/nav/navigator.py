@@ -104,7 +104,7 @@ class Navigator(NavDiagnostics):
         self.stats = {k: 0 for k in ("imu", "imu_bad", "imu_skipped", "time_jumps", "gnss", "gnss_used",
                                      "gnss_rejected", "gnss_stale", "shifts", "attitude_used", "nhc_used",
                                      "nhc_rejected", "speed_used", "speed_rejected", "zupt", "cov_repairs",
-                                     "gnss_duplicate", "imu_bridged", "imu_spikes")}
+                                     "gnss_duplicate", "imu_bridged", "imu_spikes", "coast_faded", "pull_away")}
         self.innovations: list = []
         # post-processing: handed to every error-state filter, told of each propagation
         # and update (canav.post.recorder); None in the daemon
