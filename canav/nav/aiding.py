@@ -522,8 +522,8 @@ class InsAiding:
         the vehicle along its body x axis, forward or back, and at most as far as
         pull_away_accel (from rest) carries it over pull_away_window: a fix displaced
         across the axis beyond its noise (3 sigma plus 10 % of the displacement: sideslip,
-        heading error), or further, is not one (an outlier or a foreign frame's
-        position; 1 % foreign frames on a standing tractor put one 41 m off). Returns
+        heading error), or further, is not one: an outlier or a foreign frame's position
+        at rest would otherwise be taken with the covariance opened to it. Returns
         whether P was opened."""
         c = self.cfg
         dt = tm - self.t_fix_used
