@@ -38,8 +38,9 @@ tractor   (scenario "tractor": paper field, 100 Hz IMU, vibration, mount,
   motion (canav.eval.evaluate's GNSS-available mask).
 road      ("road": 100 Hz IMU, 4 Hz RTK, 30 ms latency, ten 15 s gaps, sideslip)
   median over all gaps of the largest horizontal error in the gap <= 2 m; mean
-  horizontal error while RTK is available (not in a gap, after the 30 s settle)
-  <= 5 cm; longest run of good fixes rejected <= 1 s (a good fix: its simulated
+  horizontal error while RTK is available (after the 30 s settle, not from a
+  gap's start until the first fix after it is received: coast_windows) <= 5 cm;
+  longest run of good fixes rejected <= 1 s (a good fix: its simulated
   horizontal error is within 3 sigma of the simulated noise,
   sqrt(2 (white^2 + gm^2)); runs from the navigator's innovation records of
   rejected position fixes, matched to the simulated fixes by time, span
@@ -269,6 +270,22 @@ def gnss_own_error(run, t) -> tuple[np.ndarray, np.ndarray]:
     return lateral, along
 
 
+def coast_windows(run) -> list[tuple[float, float]]:
+    """(start, back) of each GNSS gap: from its start until the first fix measured
+    after it is *received* (its t_meas plus its simulated latency). Until then no
+    fix of after the gap exists for any causal filter: the epochs between the
+    gap's end in the sky and that arrival are coasting, not "with RTK" (a gap
+    with no fix after it runs to the end of the run)."""
+    g = run.gnss_truth
+    tm = np.asarray(g["t_meas"], dtype=float)
+    rx = tm + np.asarray(g["latency"], dtype=float)
+    out = []
+    for a, d in run.outages:
+        k = int(np.searchsorted(tm, a + d - 1e-9))
+        out.append((float(a), float(rx[k]) if k < len(tm) else math.inf))
+    return out
+
+
 def inside_3sigma(pr: PipeRun, mask) -> tuple[float, float]:
     """Shares of epochs in mask with |horizontal error| <= 3 PositionStd and
     |heading error| <= 3 HeadingStd."""
@@ -472,8 +489,8 @@ def task(args) -> tuple:
         e = pr.errs
         t_settle = pr.run.pass_times[0][0] + 30.0
         gap = np.zeros(len(e.t), dtype=bool)
-        for a, d in pr.run.outages:
-            gap |= (e.t >= a) & (e.t < a + d)
+        for a, back in coast_windows(pr.run):
+            gap |= (e.t >= a) & (e.t < back)
         after = e.valid & (e.t >= t_settle)
         sp, sh = inside_3sigma(pr, after)
         res = {"gap_max": [o.max_during for o in e.outages], "rtk": e.horizontal[after & ~gap],

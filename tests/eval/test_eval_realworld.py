@@ -73,12 +73,14 @@ MEASURED = {
             "sigma can be below 6.2 ms on this run (canav.eval.latency_bound)"),
     "R_GAP": "2.97 m (4 gaps, largest 6.24 m; the ideal observer's lower bound with the world's aliased "
              "vibration is 2.8 m on seed 1, 3.8-4.0 m on seeds 2-3, python -m canav.eval.world_bound)",
-    "R_MEAN": ("8.56 cm: the latency error times the road's speed (9.0 cm before the fading at a coast's end and "
+    "R_MEAN": ("8.23 cm: the latency error times the road's speed (8.56 cm while a gap's epochs between its end "
+               "and the arrival of the first fix after it counted as with RTK, before coast_windows; "
+               "9.0 cm before the fading at a coast's end and "
                "the pull-away test; 8.3 cm before the turn test asked the GNSS "
                "course as well, 'A turn is a turn of the velocity'; 4.7 cm while it read the momentary mean gyro "
                "rate, whose vibration-driven crossings of 3 deg/s on the straights estimated the latency there, "
-               "noise-latency-mount.md, 'A turn is a turn of the heading'); 10 seeds: 8.17 cm (11.37 cm before the "
-               "fading, noise-latency-mount.md, 'Fading at a coast's end')"),
+               "noise-latency-mount.md, 'A turn is a turn of the heading'); 10 seeds: 6.66 cm (8.17 cm before "
+               "coast_windows, 11.37 cm before the fading, noise-latency-mount.md, 'Fading at a coast's end')"),
     "BURST": ("9.1 cm: the INS coasting through the 2 s burst (every outlier rejected, no shift taken); "
               "the ideal observer's median |e| after 2 s without fixes is 5.6 cm on seed 1 "
               "(python -m canav.eval.world_bound); 4.5 cm before the consider update's conditioned gain"),
