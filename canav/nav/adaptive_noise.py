@@ -279,7 +279,8 @@ def fading_factor(z, S0, R, max_factor: float) -> float:
     return math.exp(hi)
 
 
-def coast_fading(P: np.ndarray, nav: slice, lam: float) -> float:
+def coast_fading(P: np.ndarray, nav: slice, lam: float, att: slice | None = None,
+                 att_max_std: float = math.inf) -> float:
     """Fade the navigation block of P (in place) by lambda (fading_factor).
 
     P <- D P D with D = sqrt(lambda) on the rows and columns of `nav` (attitude,
@@ -290,11 +291,20 @@ def coast_fading(P: np.ndarray, nav: slice, lam: float) -> float:
     navigation block is opened together, keeping its correlations; the update then
     corrects attitude and velocity from the fix in the proportions the model gives.
 
+    The attitude rows are faded at most to `att_max_std` per axis: D_i =
+    min(sqrt(lambda), max(1, att_max_std / sigma_i)). The error state's attitude is a
+    small angle (C = (I - [phi x]) C_true); far beyond its linear range the update of a
+    position fix turns the heading by tens of degrees one way and back the next
+    (docs/derivations/noise-latency-mount.md, "Fading at a coast's end"). An attitude
+    sigma already beyond the limit is left as it is.
+
     Parameters
     ----------
     P : the error-state covariance, faded in place.
     nav : the navigation block's indices (StateLayout.span("att", "pos")).
     lam : the fading factor (<= 1: P unchanged).
+    att : the attitude indices inside `nav` (None: faded as the rest).
+    att_max_std : the attitude sigma [rad] the fading stops at.
 
     Returns
     -------
@@ -304,6 +314,14 @@ def coast_fading(P: np.ndarray, nav: slice, lam: float) -> float:
     if not (math.isfinite(lam) and lam > 1.0):
         return 1.0
     r = math.sqrt(lam)
-    P[nav, :] *= r
-    P[:, nav] *= r
+    if att is None or not att_max_std < math.inf:
+        P[nav, :] *= r
+        P[:, nav] *= r
+        return lam
+    d = np.ones(P.shape[0])
+    d[nav] = r
+    for i in range(att.start, att.stop):
+        s = math.sqrt(max(float(P[i, i]), 0.0))
+        d[i] = min(r, max(1.0, att_max_std / s)) if s > 0.0 else r
+    P *= np.outer(d, d)
     return lam

@@ -421,7 +421,7 @@ class InsAiding:
             lam = fading_factor(z, H @ self.kf.P @ H.T, R, c.coast_fade_max)
             if lam > 1.0:
                 unfaded = self.kf.P.copy()
-                coast_fading(self.kf.P, self._nav, lam)
+                coast_fading(self.kf.P, self._nav, lam, self.layout.att, c.coast_fade_attitude_max)
                 self._cache = None
             self.fading = max(self.fading - 1, 1 if unfaded is not None else 0)
         nis = self.kf.nis(z, H, R)

@@ -210,6 +210,10 @@ class NavConfig:
     # update (adaptive_noise.fading_factor; docs/derivations/noise-latency-mount.md,
     # "Fading at a coast's end"); 1: off
     coast_fade_max: float = 100.0
+    # the attitude is faded at most to this sigma per axis: the error state's attitude is
+    # a small angle, and far beyond its linear range a position fix turns the heading by
+    # tens of degrees (adaptive_noise.coast_fading)
+    coast_fade_attitude_max: float = 10.0 * _DEG   # rad
     # a fix beyond the gate this soon after a zero-velocity update is tested as the vehicle
     # pulling away before the stationary detector saw it: displaced along the body x axis,
     # at most as far as pull_away_accel carries it over the window (aiding.InsAiding.
@@ -329,6 +333,8 @@ class NavConfig:
             raise ValueError(f"coast_adapt_max_scale: expected >= 1, got {self.coast_adapt_max_scale!r}")
         if not self.coast_fade_max >= 1.0:
             raise ValueError(f"coast_fade_max: expected >= 1, got {self.coast_fade_max!r}")
+        if not self.coast_fade_attitude_max > 0.0:
+            raise ValueError(f"coast_fade_attitude_max: expected > 0, got {self.coast_fade_attitude_max!r}")
         if self.coast_adapt_learn < self.coast_adapt_after:
             # a coast learnt from must have run with the scale it is normalised by
             raise ValueError(f"coast_adapt_learn: expected >= coast_adapt_after ({self.coast_adapt_after!r} s),"

@@ -80,3 +80,34 @@ def test_bad_input_gives_no_fading():
         assert fading_factor(z, S0 if z.size else np.zeros((0, 0)), R[: z.size], 100.0) == 1.0
     assert fading_factor(np.array([5.0, 5.0]), S0, np.zeros(2), 100.0) == 1.0
     assert fading_factor(np.array([5.0, 5.0]), np.full((2, 2), math.inf), R, 100.0) == 1.0
+
+
+def _with_attitude_sigmas(P, sigmas):
+    """P with its first len(sigmas) standard deviations set, its correlations kept."""
+    d = np.sqrt(np.diag(P)).copy()
+    d[: len(sigmas)] = sigmas
+    C = P / np.outer(np.sqrt(np.diag(P)), np.sqrt(np.diag(P)))
+    return C * np.outer(d, d)
+
+
+def test_the_attitude_is_faded_at_most_to_its_linear_limit():
+    rng = np.random.default_rng(3)
+    nav, att, lim = slice(0, 6), slice(0, 3), math.radians(10.0)
+    # one attitude sigma already beyond the limit, one that reaches it, one that stays below
+    P0 = _with_attitude_sigmas(_spd(8, rng) * 1e-4, np.radians([25.0, 0.5, 0.01]))
+    lam = 1e4                                                      # sqrt: x100
+    P = P0.copy()
+    assert coast_fading(P, nav, lam, att, lim) == lam
+    sd0, sd = np.sqrt(np.diag(P0)), np.sqrt(np.diag(P))
+    assert np.allclose(sd[:3], np.radians([25.0, 10.0, 1.0]), rtol=1e-12)
+    assert np.allclose(sd[3:6], 100.0 * sd0[3:6])                 # velocity, position by lambda
+    assert np.array_equal(P[6:, 6:], P0[6:, 6:])                   # the sensor block kept
+    assert np.allclose(P, P.T)
+    assert np.linalg.eigvalsh(P).min() > 0.0                       # still a congruence
+    assert np.allclose(P / np.outer(sd, sd), P0 / np.outer(sd0, sd0))   # correlations kept
+    # where every attitude sigma stays below the limit it is the plain fading
+    P0 = _with_attitude_sigmas(_spd(8, rng) * 1e-4, np.radians([2.0, 1.0, 1.0]))
+    P, Q = P0.copy(), P0.copy()
+    coast_fading(P, nav, 4.0, att, lim)
+    coast_fading(Q, nav, 4.0)
+    assert np.allclose(P, Q, rtol=1e-12, atol=0.0)
