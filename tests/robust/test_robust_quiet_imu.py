@@ -5,7 +5,7 @@ aliases to 0.2 Hz at the 100 Hz output, and the heading drifts by 13 deg in the
 15 s gap that ends at 285 s. The fading at the gap's end used to open the heading
 to a sigma of 105 deg; a small-angle error state then turned the heading by -79,
 +66, -17 and +19 deg at the next four fixes, good fixes were rejected and taken as
-shifts, and the heading was 41 deg off by 300 s (adaptive_noise.coast_fading now
+shifts, and the heading error reached 41 deg in 300 s (adaptive_noise.coast_fading now
 fades the attitude at most to NavConfig.coast_fade_attitude_max). The navigator
 never sees the truth; the truth here is the simulator's."""
 
