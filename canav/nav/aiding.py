@@ -199,9 +199,7 @@ class InsAiding:
             return wmean
         if self.noise.coast is not None:
             # coasting: no fix taken for coast_adapt_after s (the scale learnt from the gaps' ends)
-            t_ins = self.history.span[1]
-            self.noise.set_coasting(kf, math.isfinite(self.t_fix_used)
-                                    and t_ins - self.t_fix_used >= self.cfg.coast_adapt_after)
+            self.noise.set_coasting(kf, self.coasted_for(self.history.span[1], self.cfg.coast_adapt_after))
         ok = kf.propagate(dt, ins.dcm(), fn, wmean, ins.vel, ins.lat, ins.h)
         if self.layout.gnss_bias is not None:
             self.corrections.decay_gnss_bias(dt, self.cfg.gnss_bias_tau)
@@ -409,8 +407,7 @@ class InsAiding:
         no_height = 1.0 if f.height is not None else 0.85      # about chi2(2) / chi2(3) at the same level
         gate = c.gate_position * no_height
         gap = self._coast_end(tm, z, H, R)
-        coasted = math.isfinite(self.t_fix_used) and tm - self.t_fix_used >= c.coast_adapt_after
-        if c.coast_fade_max > 1.0 and coasted and self.t_rejected <= self.t_fix_used:
+        if c.coast_fade_max > 1.0 and self.coasted_for(tm, c.coast_adapt_after) and self.t_rejected <= self.t_fix_used:
             # a coast's end (no fix arrived, none rejected: a run of rejections is the innovation
             # monitor's to judge): the first fix shows the position, the next the velocity
             self.fading = 2
@@ -492,13 +489,17 @@ class InsAiding:
             if Ra is not None:
                 self._adapt("attitude", tm, res, Ra, Ra_nom, slice(n_pos, None))
 
+    def coasted_for(self, t: float, seconds: float) -> bool:
+        """Whether no fix has been taken for at least `seconds` before t (False
+        before the first fix)."""
+        return math.isfinite(self.t_fix_used) and t - self.t_fix_used >= seconds
+
     def _coast_end(self, tm: float, z, H, R) -> tuple | None:
         """(|z_h|^2, tr(H P- H^T), tr R) of the horizontal rows when this fix ends a
         coast of at least coast_adapt_learn s without a stop in it (a zero-velocity
         update held the error; measured if the fix is taken), else None."""
         c = self.cfg
-        if self.noise.coast is None or self.coast_stood or not (
-                math.isfinite(self.t_fix_used) and tm - self.t_fix_used >= c.coast_adapt_learn):
+        if self.noise.coast is None or self.coast_stood or not self.coasted_for(tm, c.coast_adapt_learn):
             return None
         return self._horizontal_terms(z, H, R)
 
