@@ -296,7 +296,9 @@ def coast_fading(P: np.ndarray, nav: slice, lam: float, att: slice | None = None
     small angle (C = (I - [phi x]) C_true); far beyond its linear range the update of a
     position fix turns the heading by tens of degrees one way and back the next
     (docs/derivations/noise-latency-mount.md, "Fading at a coast's end"). An attitude
-    sigma already beyond the limit is left as it is.
+    sigma already beyond the limit is left as it is. lambda is the one found for the
+    whole block: with the attitude held back the NIS after the fade can stay above
+    its dimension, and the gate decides as for any fix.
 
     Parameters
     ----------
