@@ -79,7 +79,7 @@ MEASURED = {
                "the pull-away test; 8.3 cm before the turn test asked the GNSS "
                "course as well, 'A turn is a turn of the velocity'; 4.7 cm while it read the momentary mean gyro "
                "rate, whose vibration-driven crossings of 3 deg/s on the straights estimated the latency there, "
-               "noise-latency-mount.md, 'A turn is a turn of the heading'); 10 seeds: 6.66 cm (8.17 cm before "
+               "noise-latency-mount.md, 'A turn is a turn of the heading'); 10 seeds: 6.65 cm (8.17 cm before "
                "coast_windows, 11.37 cm before the fading, noise-latency-mount.md, 'Fading at a coast's end')"),
     "BURST": ("9.1 cm: the INS coasting through the 2 s burst (every outlier rejected, no shift taken); "
               "the ideal observer's median |e| after 2 s without fixes is 5.6 cm on seed 1 "
