@@ -316,14 +316,12 @@ def coast_fading(P: np.ndarray, nav: slice, lam: float, att: slice | None = None
     if not (math.isfinite(lam) and lam > 1.0):
         return 1.0
     r = math.sqrt(lam)
-    if att is None or not att_max_std < math.inf:
-        P[nav, :] *= r
-        P[:, nav] *= r
-        return lam
     d = np.ones(P.shape[0])
     d[nav] = r
-    for i in range(att.start, att.stop):
-        s = math.sqrt(max(float(P[i, i]), 0.0))
-        d[i] = min(r, max(1.0, att_max_std / s)) if s > 0.0 else r
+    if att is not None:
+        for i in range(att.start, att.stop):
+            s = math.sqrt(max(float(P[i, i]), 0.0))
+            if s > 0.0:
+                d[i] = min(r, max(1.0, att_max_std / s))
     P *= np.outer(d, d)
     return lam

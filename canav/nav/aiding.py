@@ -407,20 +407,7 @@ class InsAiding:
         no_height = 1.0 if f.height is not None else 0.85      # about chi2(2) / chi2(3) at the same level
         gate = c.gate_position * no_height
         gap = self._coast_end(tm, z, H, R)
-        if c.coast_fade_max > 1.0 and self.coasted_for(tm, c.coast_adapt_after) and self.t_rejected <= self.t_fix_used:
-            # a coast's end (no fix arrived, none rejected: a run of rejections is the innovation
-            # monitor's to judge): the first fix shows the position, the next the velocity
-            self.fading = 2
-        unfaded = None
-        if self.fading > 0:
-            # the fix ending a coast, the next, and each after them until one agrees with P:
-            # P faded to the fix's innovation (eq. 19-21), before the gate
-            lam = fading_factor(z, H @ self.kf.P @ H.T, R, c.coast_fade_max)
-            if lam > 1.0:
-                unfaded = self.kf.P.copy()
-                coast_fading(self.kf.P, self._nav, lam, self.layout.att, c.coast_fade_attitude_max)
-                self._cache = None
-            self.fading = max(self.fading - 1, 1 if unfaded is not None else 0)
+        unfaded = self._fade_at_coast_end(tm, z, H, R)
         nis = self.kf.nis(z, H, R)
         if nis > gate and tm - self.t_zupt <= c.pull_away_window and self._moved_from_rest(tm, z, R, cbn):
             nis = self.kf.nis(z, H, R)
@@ -489,6 +476,26 @@ class InsAiding:
             if Ra is not None:
                 self._adapt("attitude", tm, res, Ra, Ra_nom, slice(n_pos, None))
 
+    def _fade_at_coast_end(self, tm: float, z, H, R) -> np.ndarray | None:
+        """The fix ending a coast (no fix arrived for coast_adapt_after, none rejected:
+        a run of rejections is the innovation monitor's to judge), the next (the first
+        shows the position, the next the velocity), and each after them until one
+        agrees with P: the navigation block of P faded to the fix's innovation
+        (eq. 19-21), before the gate. Returns P as it was before, or None (not faded)."""
+        c = self.cfg
+        if c.coast_fade_max > 1.0 and self.coasted_for(tm, c.coast_adapt_after) and self.t_rejected <= self.t_fix_used:
+            self.fading = 2
+        if self.fading <= 0:
+            return None
+        unfaded = None
+        lam = fading_factor(z, H @ self.kf.P @ H.T, R, c.coast_fade_max)
+        if lam > 1.0:
+            unfaded = self.kf.P.copy()
+            coast_fading(self.kf.P, self._nav, lam, self.layout.att, c.coast_fade_attitude_max)
+            self._cache = None
+        self.fading = max(self.fading - 1, 1 if unfaded is not None else 0)
+        return unfaded
+
     def coasted_for(self, t: float, seconds: float) -> bool:
         """Whether no fix has been taken for at least `seconds` before t (False
         before the first fix)."""
@@ -501,10 +508,6 @@ class InsAiding:
         c = self.cfg
         if self.noise.coast is None or self.coast_stood or not self.coasted_for(tm, c.coast_adapt_learn):
             return None
-        return self._horizontal_terms(z, H, R)
-
-    def _horizontal_terms(self, z, H, R) -> tuple:
-        """(|z_h|^2, tr(H P- H^T), tr R) of a fix's horizontal rows."""
         Hh = H[:2]
         hph = float(np.einsum("ij,jk,ik->", Hh, self.kf.P, Hh))
         return float(z[0] * z[0] + z[1] * z[1]), hph, float(R[0] + R[1])
@@ -530,8 +533,7 @@ class InsAiding:
         dt = tm - self.t_fix_used
         if not (math.isfinite(dt) and dt > 0.0):
             return False
-        d2 = float(z[0] * z[0] + z[1] * z[1])
-        d = math.sqrt(d2)
+        d = math.hypot(float(z[N]), float(z[E]))
         if d > 0.5 * c.pull_away_accel * c.pull_away_window ** 2:
             return False
         fn, fe = float(cbn[N, X]), float(cbn[E, X])          # body x in the horizontal plane
