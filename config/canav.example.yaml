@@ -101,6 +101,15 @@ navigation:                   # any field of canav.nav.config.NavConfig (its def
     accel_jump: 30.0          # m/s^3
     fault_window: 60.0        # s; fault_count spikes in it -> IMU_FAULT
     fault_count: 3
+  vibration_tone:             # nested: an engine harmonic aliased near 0 Hz, found in the IMU's samples
+    enabled: true             # and subtracted (docs/derivations/noise-latency-mount.md)
+    multiples: [1, 2]         # heterodynes at 1 and 2 x the IMU's rate (a jittering sample clock);
+                              # add 0 for a steady-clock IMU (it then also finds a periodic motion)
+    window: 20.0              # s of 0.1 s block means searched
+    detect_ratio: 10.0        # a peak over its neighbourhood, on min_channels of the six channels
+    min_channels: 3
+    validate: 3.0             # s over which the subtraction must pay, per channel
+    bandwidth: 1.0            # Hz; a tone not subtracted raises the process noise by power / bandwidth
   gnss_filter:                # nested: GnssFilterConfig, the 12-state filter (eq. 9-33)
     jerk_rate_psd_h: 0.1      # m^2/s^7, white jerk rate, north and east
     jerk_rate_psd_v: 0.01     # m^2/s^7, vertical

@@ -19,6 +19,7 @@ from canav.nav.gnss_filter import GnssFilterConfig
 from canav.nav.imu_spike import SpikeConfig
 from canav.nav.innovation_monitor import InnovationMonitorConfig
 from canav.nav.validate import require
+from canav.nav.vibration_tone import ToneConfig
 from canav.samples import FixMethod
 
 _DEG = math.pi / 180.0
@@ -303,6 +304,9 @@ class NavConfig:
     reacquire_floor: ReacquireFloor = field(default_factory=ReacquireFloor)
     # single-sample IMU spikes (issue 10 item 6)
     imu_spikes: SpikeConfig = field(default_factory=SpikeConfig)
+    # a vibration tone aliased near 0 Hz, found in the samples and subtracted
+    # (canav.nav.vibration_tone; docs/derivations/noise-latency-mount.md)
+    vibration_tone: ToneConfig = field(default_factory=ToneConfig)
 
     # --- solution ---
     rate_window: float = 0.3          # s, line fit of the body rates evaluated at the sample time

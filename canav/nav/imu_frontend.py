@@ -3,7 +3,8 @@ corrected body rate and specific force.
 
 - `checked`: the sample's verdict (canav.nav.imu_checks.ImuSampleCheck: flags,
   frozen outputs, range, spikes), turned into the vehicle axes
-  (canav.nav.input_rotation);
+  (canav.nav.input_rotation), a vibration tone aliased near 0 Hz taken out
+  (canav.nav.vibration_tone; counted in stats["imu_tone"]);
 - `corrected`: the sensor corrections (canav.nav.corrections) applied to a usable
   sample; an unusable half holds the last good corrected value
   (canav.nav.imu_checks.held_outputs) and its variance is accounted
@@ -21,6 +22,7 @@ import numpy as np
 
 from canav.nav.imu_checks import CheckedSample, HeldValues, ImuSampleCheck, held_outputs
 from canav.nav.rate_estimator import MeanRate, RateEstimator
+from canav.nav.vibration_tone import ToneCanceller
 from canav.samples import ImuSample
 
 
@@ -31,7 +33,7 @@ class ImuFrontEnd:
     ----------
     cfg : NavConfig (imu_spikes, rate_window, cov_interval).
     rotation : InputRotation (IMU axes -> vehicle axes).
-    stats : the navigator's counters (imu_spikes, imu_bad).
+    stats : the navigator's counters (imu_spikes, imu_bad, imu_tone).
 
     Attributes
     ----------
@@ -46,6 +48,7 @@ class ImuFrontEnd:
         self.rotation = rotation
         self.stats = stats
         self.checks = ImuSampleCheck(cfg.imu_spikes)
+        self.tone = ToneCanceller(cfg.vibration_tone) if cfg.vibration_tone.enabled else None
         self.held = HeldValues()
         self.last_good = None          # (w corrected, f corrected)
         self.bad_time = 0.0
@@ -62,6 +65,15 @@ class ImuFrontEnd:
             self.stats["imu_spikes"] += 1
         if not self.rotation.identity:
             chk.gyro, chk.accel = self.rotation.apply(chk.gyro), self.rotation.apply(chk.accel)
+        if self.tone is not None:
+            # a vibration tone aliased near 0 Hz out of the usable halves
+            g, a = self.tone.apply(float(s.t), chk.gyro, chk.accel, chk.usable)
+            if self.tone.subtracting:
+                self.stats["imu_tone"] += 1
+            if chk.gyro_ok:
+                chk.gyro = g
+            if chk.accel_ok:
+                chk.accel = a
         return chk
 
     def corrected(self, chk: CheckedSample, t: float, dt: float, gap: float, corr, ins) -> tuple[tuple, tuple]:

@@ -51,6 +51,7 @@ class MeasuredImuNoise:
         self._floor = (self.gyro_noise, self.accel_noise)   # measured at rest, or configured
         self.coast = CoastNoiseScaler(max_scale=cfg.coast_adapt_max_scale) if cfg.coast_adapt else None
         self.coasting = False
+        self._tone = (0.0, 0.0)      # the loose tone's density^2 (gyro, accel)
 
     def add(self, t: float, dt: float | None, gyro: tuple, accel: tuple) -> None:
         """One usable, undegraded IMU sample in vehicle axes."""
@@ -85,6 +86,17 @@ class MeasuredImuNoise:
         if coasting != self.coasting:
             self.coasting = coasting
             self._set(kf)
+
+    def set_tone(self, kf, power: tuple, bandwidth: float) -> None:
+        """The power of a vibration tone the IMU has shown but that is not
+        subtracted now (canav.nav.vibration_tone), spread over `bandwidth` Hz
+        (two-sided): added to the white-noise densities (capped as the measured
+        ones) while it lasts."""
+        tone = (power[0] / bandwidth, power[1] / bandwidth)
+        if tone != self._tone:
+            self._tone = tone
+            if kf is not None:
+                self._set(kf)
 
     def gap_end(self, z_h2: float, hph_h: float, r_h: float) -> None:
         """The fix that ended a coast of at least coast_adapt_learn s (CoastNoiseScaler.gap_end)."""
@@ -141,6 +153,10 @@ class MeasuredImuNoise:
         square root of the in-motion power scale (when changed)."""
         k = math.sqrt(self.scale)
         g, a = self._floor[0] * k, self._floor[1] * k
+        if self._tone[0] or self._tone[1]:
+            c = self.cfg
+            g = min(max(g, c.noise_gyro_max), math.sqrt(g * g + self._tone[0]))
+            a = min(max(a, c.noise_accel_max), math.sqrt(a * a + self._tone[1]))
         if g != self.gyro_noise or a != self.accel_noise:
             self.gyro_noise, self.accel_noise = g, a
             kf.set_imu_noise(g, a)

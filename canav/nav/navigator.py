@@ -104,7 +104,8 @@ class Navigator(NavDiagnostics):
         self.stats = {k: 0 for k in ("imu", "imu_bad", "imu_skipped", "time_jumps", "gnss", "gnss_used",
                                      "gnss_rejected", "gnss_stale", "shifts", "attitude_used", "nhc_used",
                                      "nhc_rejected", "speed_used", "speed_rejected", "zupt", "cov_repairs",
-                                     "gnss_duplicate", "imu_bridged", "imu_spikes", "coast_faded", "pull_away")}
+                                     "gnss_duplicate", "imu_bridged", "imu_spikes", "coast_faded", "pull_away",
+                                     "imu_tone")}
         self.innovations: list = []
         # post-processing: handed to every error-state filter, told of each propagation
         # and update (canav.post.recorder); None in the daemon
@@ -260,6 +261,9 @@ class Navigator(NavDiagnostics):
         # ---- sample quality
         chk = self.front.checked(s, dt if dt is not None else self.dt_nom)
         flags |= chk.nav_flags
+        if self.front.tone is not None:
+            self.noise.set_tone(self.kf if self.ins is not None else None, self.front.tone.loose,
+                                c.vibration_tone.bandwidth)
         if chk.usable and not (chk.imu_flags & _IF_DEGRADED):
             self.noise.add(t, dt, chk.gyro, chk.accel)
 
