@@ -14,7 +14,8 @@ isotropic), capped at noise_*_max (docs/derivations/noise-latency-mount.md,
 up when the GNSS position innovations are correlated from one fix to the next
 (too little gain), and back down to it when they are white (cfg.q_adapt); while
 the INS coasts, CoastNoiseScaler scales it by what the fixes that ended the
-earlier coasts showed (cfg.coast_adapt).
+earlier coasts showed (cfg.coast_adapt). While a vibration tone the IMU has shown
+is not subtracted (canav.nav.vibration_tone), its power is added (set_tone).
 """
 
 from __future__ import annotations
@@ -150,7 +151,8 @@ class MeasuredImuNoise:
 
     def _set(self, kf) -> None:
         """The filter's densities: the floor (at rest, or configured) times the
-        square root of the in-motion power scale (when changed)."""
+        square root of the in-motion power scale, plus the loose tone's power
+        (set_tone; not beyond the ceilings), when changed."""
         k = math.sqrt(self.scale)
         g, a = self._floor[0] * k, self._floor[1] * k
         if self._tone[0] or self._tone[1]:
