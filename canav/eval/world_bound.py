@@ -30,9 +30,11 @@ navigator has, so its figures are LOWER bounds) gives
   pass speed (heading channel at the outage start);
 * tractor burst: 2 s of rejected fixes are, for a filter that rejects them, a
   2 s gap: the ideal observer's along/cross-track sigma at its end and the
-  median |e| (the control point's move against the same run without the burst is
-  at least that, in the median). An estimator that used the outliers' ring
-  geometry (0.5 m from the truth in a random direction) is outside this bound.
+  median |e|. This one is an estimate, not a bound: the control point's measured move
+  (`canav evaluate-real`, 18 Dec 2026) is below this median on 8 of the 10 seeds. Not
+  traced. One candidate is that the band mean counts a line (an aliased harmonic) as
+  white power spread over 0.02-1 Hz. An estimator that used the outliers' ring
+  geometry (0.5 m from the truth in a random direction) is outside the model too.
 Derivation: docs/derivations/noise-latency-mount.md, "What the vibration allows".
 """
 
@@ -142,8 +144,8 @@ def burst_bound(seed: int, speed: float = TRACTOR_SPEED, length: float = 2.0) ->
     """The tractor coasting through `length` s of rejected fixes (issue 10's burst:
     every 0.5 m outlier rejected, so for a filter that rejects them the burst is a
     GNSS gap): the ideal observer's 1-sigma along- and cross-track error at its end
-    and the median |e| (a lower bound of the control point's move against the same
-    run without the burst)."""
+    and the median |e| (an estimate of the control point's move against the same
+    run without the burst; not a bound: module doc)."""
     from canav.sim.sensors import GnssConfig
     from canav.sim.world import draw_world
     w = draw_world(seed, "field")

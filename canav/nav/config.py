@@ -285,7 +285,8 @@ class NavConfig:
     # --- innovation gating (chi-square) ---
     gate_position: float = 21.1     # chi2(3) at 99.99 %: a fix beyond is rejected
     # chi2(3) at 99 %: while the fixes just rejected point their own ways (a multipath burst),
-    # a fix inside gate_position is taken only inside this; beyond, it is one more of them
+    # a fix inside gate_position is taken only inside this and only where it is likelier a good
+    # fix than one more of them (innovation_monitor.burst_likelier); otherwise it is one more
     gate_position_in_run: float = 11.3
     gate_attitude: float = 15.1     # chi2(1) at 99.99 %
     gate_nhc: float = 30.0          # chi2(2), beyond: sliding, NHC skipped

@@ -167,6 +167,35 @@ def consistency_test(t, z, r, alpha: float, direction: bool = False, f_test: boo
                    rate_std)
 
 
+def burst_likelier(z, S, M) -> bool:
+    """Whether innovation z (d) is likelier one more of a burst than a good fix.
+
+    A good fix's innovation is N(0, S), S = H P H^T + R. A burst's outlier adds
+    its own scatter; the window's rejected innovations are a sample of it: their
+    second moment M (d x d, about zero, `InnovationMonitor.second_moment`). The
+    outlier is taken as N(0, S + M), never narrower than a good fix. With equal
+    priors the burst is likelier when
+
+        z^T S^-1 z + ln det S  >  z^T (S + M)^-1 z + ln det (S + M)
+
+    (docs/derivations/innovation-monitor.md, "A fix that passes during a run").
+    A fix at z = 0 is always likelier good; the larger S is against M, the
+    nearer its NIS must be to 0. False when S or S + M is not positive definite."""
+    z = np.asarray(z, dtype=float).reshape(-1)
+    S = np.asarray(S, dtype=float)
+    B = S + np.asarray(M, dtype=float)
+    try:
+        Lg = np.linalg.cholesky(S)
+        Lb = np.linalg.cholesky(B)
+    except np.linalg.LinAlgError:
+        return False
+    ug = np.linalg.solve(Lg, z)
+    ub = np.linalg.solve(Lb, z)
+    good = float(ug @ ug) + 2.0 * float(np.sum(np.log(np.diag(Lg))))
+    bad = float(ub @ ub) + 2.0 * float(np.sum(np.log(np.diag(Lb))))
+    return bool(good > bad)
+
+
 class InnovationMonitor:
     """The window of consecutive rejected position innovations and its test.
 
@@ -195,6 +224,14 @@ class InnovationMonitor:
     def shift_time(self, dt: float) -> None:
         """The time references moved by dt (the receive clock was re-based)."""
         self._win = deque((t + dt, z, r) for t, z, r in self._win)
+
+    def second_moment(self, d: int) -> np.ndarray | None:
+        """Mean of z z^T over the window's innovations (d x d, about zero), or None
+        when the window is empty or holds innovations of another dimension."""
+        if not self._win or self._win[-1][1].size != d:
+            return None
+        Z = np.array([z for _, z, _ in self._win])
+        return Z.T @ Z / Z.shape[0]
 
     def passed(self, t: float, z, r) -> Verdict | None:
         """A fix the gate let through while the window holds rejections (at

@@ -306,14 +306,19 @@ class InsFilter:
             self.P[i, i] += float(v)
 
     # ----------------------------------------------------------------- update
-    def nis(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
-        """Normalised innovation squared z^T (H P H^T + R)^-1 z without updating."""
+    def innovation_covariance(self, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """S = H P H^T + R (R a matrix or its diagonal)."""
         R = np.asarray(R, dtype=float)
         S = H @ self.P @ H.T
         if R.ndim == 1:
             S.flat[::S.shape[0] + 1] += R        # + diag(R)
         else:
             S = S + R
+        return S
+
+    def nis(self, z: np.ndarray, H: np.ndarray, R: np.ndarray) -> float:
+        """Normalised innovation squared z^T (H P H^T + R)^-1 z without updating."""
+        S = self.innovation_covariance(H, R)
         try:
             v = float(z @ np.linalg.solve(S, np.asarray(z, dtype=float)))
         except np.linalg.LinAlgError:

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.stats import binom, f as f_dist
 
-from canav.nav.innovation_monitor import (InnovationMonitor, InnovationMonitorConfig, consistency_test,
-                                          direction_p_value, g_limit)
+from canav.nav.innovation_monitor import (InnovationMonitor, InnovationMonitorConfig, burst_likelier,
+                                          consistency_test, direction_p_value, g_limit)
 
 
 def _windows(rng, trials, n, d, draw):
@@ -256,3 +256,63 @@ def test_random_burst_at_one_hertz_is_not_taken_either():
                                  [1e-4, 1e-4, 4e-4])
                 false += bool(v is not None and v.consistent)
         assert false <= 2, (dt, false)
+
+
+def test_burst_likelier_in_one_dimension_is_the_analytic_threshold():
+    # N(0, s) against N(0, s + m): equal likelihoods where z^2 (1/s - 1/(s+m)) = ln((s+m)/s)
+    s, m = 0.15 ** 2, 0.35 ** 2
+    z_eq = math.sqrt(math.log((s + m) / s) / (1.0 / s - 1.0 / (s + m)))
+    assert 0.2 < z_eq < 0.35
+    assert not burst_likelier([0.99 * z_eq], [[s]], [[m]])
+    assert burst_likelier([1.01 * z_eq], [[s]], [[m]])
+    assert burst_likelier([-1.01 * z_eq], [[s]], [[m]])
+
+
+def test_burst_likelier_never_for_a_zero_innovation_or_without_a_burst():
+    S = np.diag([0.03, 0.02, 0.01]) ** 2
+    M = np.diag([0.3, 0.3, 0.02]) ** 2
+    assert not burst_likelier(np.zeros(3), S, M)
+    assert not burst_likelier([1.0, -2.0, 0.5], S, np.zeros((3, 3)))   # no scatter: the same law
+    assert not burst_likelier([0.1, 0.0, 0.0], np.zeros((3, 3)), M)    # S not positive definite
+
+
+def test_burst_likelier_separates_a_ring_of_outliers_from_good_fixes():
+    # the window: eight 0.5 m outliers evenly around (second moment 0.125 m^2 on each horizontal
+    # axis, none vertical, so the vertical terms cancel); the filter's horizontal sigma 15 cm (grown
+    # in the run) or 3 cm (steady). Burst likelier exactly where |z_h|^2 > r^2 =
+    # 2 ln((s + m) / s) / (1/s - 1/(s + m)); a good fix (N(0, S)) is beyond with probability
+    # exp(-r^2 / 2 s): the Monte Carlo share inside its binomial bounds, the ring beyond r
+    rng = np.random.default_rng(7)
+    a = np.arange(8) * math.pi / 4.0
+    Z = np.column_stack([0.5 * np.cos(a), 0.5 * np.sin(a), np.zeros(8)])
+    M = Z.T @ Z / len(Z)
+    m = 0.125
+    for sig in (0.15, 0.03):
+        s = sig * sig
+        S = np.diag([s, s, 0.03 ** 2])
+        r2 = 2.0 * math.log((s + m) / s) / (1.0 / s - 1.0 / (s + m))
+        b = rng.uniform(0.0, 2.0 * math.pi, 200)
+        rad = 1.02 * math.sqrt(r2)
+        ring = np.column_stack([rad * np.cos(b), rad * np.sin(b), rng.normal(0.0, 0.03, 200)])
+        assert all(burst_likelier(z, S, M) for z in ring)
+        assert not any(burst_likelier(0.98 * z, S, M) for z in ring)
+        n = 4000
+        good = rng.multivariate_normal(np.zeros(3), S, n)
+        hits = sum(burst_likelier(z, S, M) for z in good)
+        p = math.exp(-r2 / (2.0 * s))
+        lo, hi = binom.ppf(1e-4, n, p), binom.ppf(1.0 - 1e-4, n, p)
+        assert lo <= hits <= hi, (sig, hits, n * p)
+    # at 15 cm a 0.42 m outlier (NIS 7.8, inside the run's gate) is taken for the burst; the
+    # price: 11 % of good fixes too (each joins the window; the next is taken)
+    assert 0.3 < math.sqrt(2.0 * math.log((0.0225 + m) / 0.0225) / (1.0 / 0.0225 - 1.0 / (0.0225 + m))) < 0.42
+
+
+def test_second_moment_is_the_mean_outer_product_of_the_window():
+    mon = InnovationMonitor()
+    assert mon.second_moment(2) is None
+    zs = [[0.3, 0.0], [0.0, -0.4], [0.1, 0.2]]
+    for k, z in enumerate(zs):
+        mon.rejected(0.2 * k, z, [1e-4, 1e-4])
+    Z = np.array(zs)
+    np.testing.assert_allclose(mon.second_moment(2), Z.T @ Z / 3, rtol=1e-12)
+    assert mon.second_moment(3) is None                 # another dimension than the window's

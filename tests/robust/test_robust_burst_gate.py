@@ -3,7 +3,11 @@
 inside the ordinary gate (chi2(3) 99.99 %) but beyond chi2(3) 99 %
 (NavConfig.gate_position_in_run) is taken for one more of them, not as a
 correction. In the mismatched world (tractor-burst seed 3, 4 Hz) one such
-outlier was taken, and the control point moved 1.15 m. The navigator never
+outlier was taken, and the control point moved 1.15 m. Inside it too, a fix
+is one more of them when that is likelier than a good fix
+(innovation_monitor.burst_likelier): on tractor-burst seed 10 (5 Hz, a strongly
+vibrating IMU) the covariance grew in the burst until an outlier 0.42 m out had
+NIS 7.6, and taken it moved the control point 0.7 m. The navigator never
 sees the truth; the fixes are built from it here."""
 
 import dataclasses
@@ -26,10 +30,11 @@ def _offset(f: GnssFix, north: float, east: float) -> GnssFix:
     return dataclasses.replace(f, lat=la, lon=lo, height=h)
 
 
-def _run(probe_offset: float):
+def _run(probe_offset: float, grown: float = 0.0):
     """The base run with the six burst outliers from T_BURST on and the seventh fix
     moved by probe_offset [m] to the north-east; returns the seventh fix's NIS and
-    how many fixes it added to the navigator's used and rejected counts."""
+    how many fixes it added to the navigator's used and rejected counts. grown [m]:
+    added to the position sigma (each axis) just before the seventh fix."""
     run = base_run()
     nav = Navigator(nav_config(run))
     fixes = [s for s in run.samples if isinstance(s, GnssFix) and s.t >= T_BURST][:7]
@@ -43,6 +48,9 @@ def _run(probe_offset: float):
 
     def watched(f, t_now):
         before = (nav.stats["gnss_used"], nav.stats["gnss_rejected"])
+        if grown and abs(float(f.t_meas) - probe_t) < 1e-9:
+            nav.aiding.flush_covariance()
+            nav.kf.inflate(nav.layout.pos, grown)
         apply(f, t_now)
         if abs(float(f.t_meas) - probe_t) < 1e-9:
             out.append((nav.aiding.last_position_nis, nav.stats["gnss_used"] - before[0],
@@ -68,3 +76,14 @@ def test_a_burst_member_grown_under_the_gate_is_rejected():
     # a fix that lies well inside (NIS ~ 1) is taken after the same burst
     nis, used, rejected = _run(0.2 * math.sqrt(1.0 / nis_probe))
     assert nis < 2.0 and (used, rejected) == (1, 0)
+
+
+def test_a_burst_member_under_the_run_gate_is_rejected_when_the_covariance_has_grown():
+    # the position sigma grown by 0.15 m, as a strongly vibrating IMU's does in a 2 s
+    # burst: an outlier on the burst's ring (0.42 m out) passes both gates
+    nis, used, rejected = _run(0.42, grown=0.15)
+    assert nis < 11.3, nis                 # the run's gate alone would take it
+    assert (used, rejected) == (0, 1)
+    # a good fix (5 cm out) is taken after the same burst with the same covariance
+    nis, used, rejected = _run(0.05, grown=0.15)
+    assert nis < 1.0 and (used, rejected) == (1, 0)
