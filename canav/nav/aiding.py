@@ -479,8 +479,8 @@ class InsAiding:
     def _burst_member(self, z, H, R) -> bool:
         """Whether a fix that passed the gate during a run of rejections pointing their
         own ways is likelier one more of them than a good fix (innovation_monitor.burst_likelier,
-        the window's scatter against S = H P H^T + R)."""
-        M = self.monitor.second_moment(z.size)
+        the window's scatter, without this fix, against S = H P H^T + R)."""
+        M = self.monitor.second_moment(z.size, skip_last=True)    # `passed` put this fix in
         return M is not None and burst_likelier(z, self.kf.innovation_covariance(H, R), M)
 
     def _fade_at_coast_end(self, tm: float, z, H, R) -> np.ndarray | None:

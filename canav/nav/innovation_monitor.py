@@ -225,12 +225,14 @@ class InnovationMonitor:
         """The time references moved by dt (the receive clock was re-based)."""
         self._win = deque((t + dt, z, r) for t, z, r in self._win)
 
-    def second_moment(self, d: int) -> np.ndarray | None:
-        """Mean of z z^T over the window's innovations (d x d, about zero), or None
-        when the window is empty or holds innovations of another dimension."""
-        if not self._win or self._win[-1][1].size != d:
+    def second_moment(self, d: int, skip_last: bool = False) -> np.ndarray | None:
+        """Mean of z z^T over the window's innovations (d x d, about zero), without
+        the latest with `skip_last` (the fix being judged, which `passed` put in);
+        None when no innovation is left or they are of another dimension."""
+        w = list(self._win)[:-1] if skip_last else list(self._win)
+        if not w or w[-1][1].size != d:
             return None
-        Z = np.array([z for _, z, _ in self._win])
+        Z = np.array([z for _, z, _ in w])
         return Z.T @ Z / Z.shape[0]
 
     def passed(self, t: float, z, r) -> Verdict | None:

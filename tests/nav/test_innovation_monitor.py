@@ -316,3 +316,7 @@ def test_second_moment_is_the_mean_outer_product_of_the_window():
     Z = np.array(zs)
     np.testing.assert_allclose(mon.second_moment(2), Z.T @ Z / 3, rtol=1e-12)
     assert mon.second_moment(3) is None                 # another dimension than the window's
+    np.testing.assert_allclose(mon.second_moment(2, skip_last=True), Z[:2].T @ Z[:2] / 2, rtol=1e-12)
+    mon.accepted()
+    mon.rejected(1.0, [0.3, 0.0], [1e-4, 1e-4])
+    assert mon.second_moment(2, skip_last=True) is None  # only the fix being judged
