@@ -30,7 +30,7 @@ from canav.nav.adaptive_noise import InnovationScaler, coast_fading, fading_fact
 from canav.nav.course_turn import CourseTurn
 from canav.nav.gating import fix_agrees, reacquire_covariance
 from canav.nav.input_rotation import vehicle_attitude_map
-from canav.nav.innovation_monitor import InnovationMonitor, burst_likelier
+from canav.nav.innovation_monitor import InnovationMonitor
 from canav.nav.lever_arm import antenna_velocity_in_turn
 from canav.nav.solution import NavFlag
 from canav.nav.state import D, E, N, NAV_FIRST, NAV_LAST, X, Y, Z
@@ -437,7 +437,8 @@ class InsAiding:
         if v is not None and v.consistent:
             self._reacquire(v, f, tm, z, H, R, sh, sv, gap)
             return
-        if v is not None and (nis > c.gate_position_in_run * no_height or self._burst_member(z, H, R)):
+        if v is not None and (nis > c.gate_position_in_run * no_height
+                              or self.monitor.burst_member(z, self.kf.innovation_covariance(H, R))):
             # the rejections point their own ways (a burst) and this fix, grown under the
             # gate by the covariance of the run, lies far out too or among them: one more
             # of them (kept in the window)
@@ -475,13 +476,6 @@ class InsAiding:
             self._adapt("position", tm, res, R[:n_pos], R_nom, slice(None, n_pos))
             if Ra is not None:
                 self._adapt("attitude", tm, res, Ra, Ra_nom, slice(n_pos, None))
-
-    def _burst_member(self, z, H, R) -> bool:
-        """Whether a fix that passed the gate during a run of rejections pointing their
-        own ways is likelier one more of them than a good fix (innovation_monitor.burst_likelier,
-        the window's scatter, without this fix, against S = H P H^T + R)."""
-        M = self.monitor.second_moment(z.size, skip_last=True)    # `passed` put this fix in
-        return M is not None and burst_likelier(z, self.kf.innovation_covariance(H, R), M)
 
     def _fade_at_coast_end(self, tm: float, z, H, R) -> np.ndarray | None:
         """The fix ending a coast (no fix arrived for coast_adapt_after, none rejected:

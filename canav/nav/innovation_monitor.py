@@ -235,6 +235,15 @@ class InnovationMonitor:
         Z = np.array([z for _, z, _ in w])
         return Z.T @ Z / Z.shape[0]
 
+    def burst_member(self, z, S) -> bool:
+        """After `passed` (which put the fix in the window): whether the fix, innovation
+        z with covariance S = H P H^T + R, is likelier one more of the window's
+        rejections than a good fix (burst_likelier, the window's second moment
+        without it)."""
+        z = np.asarray(z, dtype=float).reshape(-1)
+        M = self.second_moment(z.size, skip_last=True)
+        return M is not None and burst_likelier(z, S, M)
+
     def passed(self, t: float, z, r) -> Verdict | None:
         """A fix the gate let through while the window holds rejections (at
         least 2): the verdict on the window with this innovation in it. A

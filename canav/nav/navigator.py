@@ -113,6 +113,7 @@ class Navigator(NavDiagnostics):
         self.corrections = SensorCorrections()
         self._kept_corrections: SensorCorrections | None = None   # over an INS restart
         self.front = ImuFrontEnd(c, self.rotation, self.stats)   # checked, corrected samples
+        self._tone_loose = None        # the canceller's loose tone last handed to the process noise
         self.aiding = InsAiding(c, self.layout, self.history, self.gnss_filter, self.detector, self.stats,
                                 self.innovations, self._gb_std, self.imu_to_antenna_b, self.imu_to_control_b,
                                 self._direction_hint, self.front.mean_rate, self.rotation, self.noise,
@@ -261,8 +262,10 @@ class Navigator(NavDiagnostics):
         # ---- sample quality
         chk = self.front.checked(s, dt if dt is not None else self.dt_nom)
         flags |= chk.nav_flags
-        if self.front.tone is not None:
-            self.noise.set_tone(self.kf if self.ins is not None else None, self.front.tone.loose,
+        if self.front.tone is not None and self.front.tone.loose is not self._tone_loose:
+            # the canceller's loose tone changes at most once a block: handed over then
+            self._tone_loose = self.front.tone.loose
+            self.noise.set_tone(self.kf if self.ins is not None else None, self._tone_loose,
                                 c.vibration_tone.bandwidth)
         if chk.usable and not (chk.imu_flags & _IF_DEGRADED):
             self.noise.add(t, dt, chk.gyro, chk.accel)

@@ -146,12 +146,12 @@ def _contrast(P: np.ndarray, k: int, cell: float, nfft: int) -> np.ndarray:
         return np.where(side > 0.0, P[k] / side, 0.0)
 
 
-def find_tone(t: np.ndarray, z: np.ndarray, cfg: ToneConfig, f_c: float, multiples: tuple,
+def find_tone(t: np.ndarray, z: np.ndarray, cfg: ToneConfig, f_c: float,
               usable: tuple | None = None) -> Tone | None:
     """The tone in the heterodyned block means z (n_mult, m, 6) at the block times
     t (m,), or None. Blocks cfg.block apart (a uniform grid). z[j] is the block
-    mean of y_k exp(-i 2 pi multiples[j] f_c t_k); `usable`: the multiples searched
-    (all when None).
+    mean of y_k exp(-i 2 pi cfg.multiples[j] f_c t_k); `usable`: the multiples
+    searched (all when None).
 
     A tone is a local peak of the summed per-channel periodogram between f_min and
     f_max whose contrast (_contrast) is at least detect_ratio on min_channels
@@ -166,6 +166,7 @@ def find_tone(t: np.ndarray, z: np.ndarray, cfg: ToneConfig, f_c: float, multipl
     freqs = np.fft.fftfreq(nfft, cfg.block)
     df = float(freqs[1] - freqs[0])
     best = None
+    multiples = cfg.multiples
     for j, mult in enumerate(multiples):
         if usable is not None and mult not in usable:
             continue
@@ -478,7 +479,7 @@ class ToneCanceller:
             tone = Tone(self.tone.f, float(t[-1]), (0.0,) * CHANNELS, (0.0,) * CHANNELS, self.tone.multiple,
                         self.tone.offset)
         else:
-            tone = find_tone(t, z, self.cfg, self.f_c, self.cfg.multiples, usable)
+            tone = find_tone(t, z, self.cfg, self.f_c, usable)
         if len(grid) > len(k):
             z = z[:, (k - k[0]).astype(int)]     # the fits run on the blocks themselves
         T = [b[5] for b in self._blocks]
