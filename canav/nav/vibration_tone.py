@@ -84,7 +84,7 @@ class ToneConfig:
     keep_share: float = 0.1       # ... and the share of their power the subtraction removes
     scrambled: float = 0.5        # a heterodyne is searched while its phase's coherence over motion_smooth is below
     max_gap: float = 0.5          # s, a longer break in the samples starts the search afresh
-    rate_samples: int = 100       # sample intervals the nominal rate is taken from
+    rate_samples: int = 100       # sample intervals before the nominal rate is taken (ToneCanceller._rate)
     bandwidth: float = 1.0        # Hz (two-sided) a loose tone's power is spread over in the process noise
 
     def __post_init__(self) -> None:
@@ -336,7 +336,7 @@ class ToneCanceller:
         self._n_check = max(2, int(round(cfg.validate / cfg.block)))
         self._n_smooth = max(1, int(round(cfg.motion_smooth / cfg.block)))
         self.f_c = None
-        self._rate_acc = (0, 0.0)                # sample intervals counted, their sum [s]
+        self._rate_acc = (0, 0.0, 0.0)           # sample intervals counted, their sum [s] and sum of squares
         self._found: deque = deque(maxlen=30)   # (multiple, offset) of the tones found by their peak
         self._powers: deque = deque(maxlen=15)  # the recent fits' power per channel, |C|^2 / 2
         self.power = np.zeros(CHANNELS)          # ... their median
@@ -403,12 +403,24 @@ class ToneCanceller:
         return g, a
 
     def _rate(self, dt: float) -> None:
-        """The nominal rate from the mean of the first rate_samples intervals, in whole Hz."""
-        n, s = self._rate_acc
-        n, s = n + 1, s + dt
-        self._rate_acc = (n, s)
-        if n >= self.cfg.rate_samples:
-            self.f_c = float(max(1, round(n / s)))
+        """The nominal rate in whole Hz, from the mean sample interval once that
+        is certain: from rate_samples intervals on, when the rate's 3-sigma
+        interval (the intervals' spread over sqrt(n)) lies within half a Hz of
+        a whole number; after 20 rate_samples intervals the nearest whole number
+        whatever the spread. A jittering clock's first 100 intervals alone put
+        the rate half a Hz off on two seeds in ten (100.57 Hz read as 101)."""
+        n, s, s2 = self._rate_acc
+        n, s, s2 = n + 1, s + dt, s2 + dt * dt
+        self._rate_acc = (n, s, s2)
+        if n < self.cfg.rate_samples:
+            return
+        mean = s / n
+        rate = 1.0 / mean
+        sd = math.sqrt(max(s2 / n - mean * mean, 0.0))
+        se_rate = sd / math.sqrt(n) / (mean * mean)
+        whole = max(1, round(rate))
+        if abs(rate - whole) + 3.0 * se_rate < 0.5 or n >= 20 * self.cfg.rate_samples:
+            self.f_c = float(whole)
             self._mfc = np.array(self.cfg.multiples, dtype=float) * self.f_c
 
     # ---------------------------------------------------------------- blocks

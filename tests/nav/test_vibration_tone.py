@@ -212,3 +212,33 @@ def test_the_loose_tone_raises_the_process_noise_up_to_its_ceiling():
     assert kf.densities == pytest.approx((cfg.noise_gyro_max, cfg.noise_accel_max))
     m.set_tone(kf, (0.0, 0.0), 1.0)
     assert kf.densities == pytest.approx((g0, a0))
+
+
+def _nominal_rate(t):
+    """The canceller's nominal rate after the samples at times t (None: not yet)."""
+    tc = ToneCanceller(ToneConfig())
+    for x in t:
+        tc.apply(float(x), (0.0, 0.0, 0.0), (0.0, 0.0, -9.81), True)
+    return tc.f_c
+
+
+def test_the_nominal_rate_waits_until_its_whole_number_is_certain():
+    # a 5 % jittering 100 Hz clock whose first 100 intervals average above 100.5 Hz
+    # (two of the evaluation's ten seeds did): their mean alone reads 101 Hz
+    for seed in range(200):
+        t = clock(np.random.default_rng(seed), 3000)
+        if 100.0 / (t[100] - t[0]) > 100.5:
+            break
+    else:
+        pytest.fail("no such clock in 200 seeds")
+    assert round(100.0 / (t[100] - t[0])) == 101
+    assert _nominal_rate(t[:102]) is None                 # its 3-sigma interval crosses 100.5 Hz
+    assert _nominal_rate(t) == 100.0
+
+
+@pytest.mark.parametrize("rate", [100.0, 10.0, 50.0])
+def test_a_steady_clock_gives_its_rate_after_rate_samples_intervals(rate):
+    n = ToneConfig().rate_samples
+    t = 5.0 + np.arange(n + 1) / rate
+    assert _nominal_rate(t[:-1]) is None
+    assert _nominal_rate(t) == rate
