@@ -235,14 +235,34 @@ def find_tone(t: np.ndarray, z: np.ndarray, cfg: ToneConfig, f_c: float,
     return Tone(mult * f_c + off, float(t[-1]), (0.0,) * CHANNELS, (0.0,) * CHANNELS, mult, off)
 
 
+def tone_sums(T: list, tone: Tone, f_c: float) -> tuple:
+    """Per block of the sample times T (m arrays): (a, c, ub, tb), the block means of
+    u_k h_k, conj(u_k) h_k and u_k (u_k = exp(i 2 pi f (t_k - t_ref)), h_k = exp(-i 2 pi
+    M f_c t_k), M = tone.multiple; for M = 0 a = ub, c = conj(ub)) and of t_k. Each
+    block's means depend on its own samples alone, so the sums of a run of blocks
+    are those of its blocks' slice (fit_amplitudes' `sums`)."""
+    n = np.array([len(x) for x in T])
+    Ts = np.concatenate(T)
+    starts = np.concatenate([[0], np.cumsum(n)[:-1]])
+    u = np.exp(1j * _TWO_PI * tone.f * (Ts - tone.t_ref))
+    ub = np.add.reduceat(u, starts) / n
+    if tone.multiple != 0:
+        h = np.exp(-1j * _TWO_PI * ((tone.multiple * f_c * Ts) % 1.0))
+        a = np.add.reduceat(u * h, starts) / n
+        c = np.add.reduceat(np.conj(u) * h, starts) / n
+    else:
+        a, c = ub, np.conj(ub)
+    return a, c, ub, np.add.reduceat(Ts, starts) / n
+
+
 def fit_amplitudes(T: list, z: np.ndarray, H: np.ndarray, tone: Tone, f_c: float, n_smooth: int,
-                   cfg: ToneConfig) -> Tone:
+                   cfg: ToneConfig, sums: tuple | None = None) -> Tone:
     """The tone's complex amplitude C per channel (y_k = Re{C u_k}, u_k =
     exp(i 2 pi f (t_k - t_ref))) from the blocks' heterodyned means z (m, 6) as
     ToneCanceller._fit prepared them (heterodyne h_k = exp(-i 2 pi M f_c t_k),
     M = tone.multiple; H (m,) its block means; the slow part S of the block
     means (_slow_part over n_smooth blocks) times H subtracted when M >= 1), the
-    sample times T (m arrays).
+    sample times T (m arrays); `sums`: tone_sums(T, tone, f_c) when the caller has them.
 
     The tone's share of z_b, through the same operations, is linear in C:
     (C a'_b + C* c'_b) / 2 with a_b = mean(u_k h_k), c_b = mean(conj(u_k) h_k)
@@ -250,23 +270,12 @@ def fit_amplitudes(T: list, z: np.ndarray, H: np.ndarray, tone: Tone, f_c: float
     Real least squares in (Re C, Im C) and a complex trend, weighted (newest
     blocks weigh most, `memory` s). A channel whose C is not fit_chi2 above its
     own uncertainty (chi-square, 2 dof) gets none."""
-    n = np.array([len(x) for x in T])
-    Ts = np.concatenate(T)
-    starts = np.concatenate([[0], np.cumsum(n)[:-1]])
-    u = np.exp(1j * _TWO_PI * tone.f * (Ts - tone.t_ref))
+    a, c, ub, tb = sums if sums is not None else tone_sums(T, tone, f_c)
     if tone.multiple != 0:
-        h = np.exp(-1j * _TWO_PI * ((tone.multiple * f_c * Ts) % 1.0))
-        a = np.add.reduceat(u * h, starts) / n
-        c = np.add.reduceat(np.conj(u) * h, starts) / n
-        ub = np.add.reduceat(u, starts) / n
         mu = _slow_part(np.column_stack([ub.real, ub.imag]), n_smooth)
         mub = mu[:, 0] + 1j * mu[:, 1]
         a = a - H * mub
         c = c - H * np.conj(mub)
-    else:
-        a = np.add.reduceat(u, starts) / n
-        c = np.conj(a)
-    tb = np.add.reduceat(Ts, starts) / n
     tc = tb - tb[-1]
     m = len(tb)
     one = np.ones(m)
@@ -499,10 +508,12 @@ class ToneCanceller:
             jm = self.cfg.multiples.index(tone.multiple)
             if tracked and self._n_fits % self.cfg.search_every:
                 tone = self._drift(T, z[jm], H[jm], tone, n_smooth)
-            tone = fit_amplitudes(T, z[jm], H[jm], tone, self.f_c, n_smooth, self.cfg)
+            sums = tone_sums(T, tone, self.f_c)
+            tone = fit_amplitudes(T, z[jm], H[jm], tone, self.f_c, n_smooth, self.cfg, sums)
             # found means there now: the channels that show it in the last `recall` s
             q = max(4, int(round(self.cfg.recall / self.cfg.block)))
-            recent = fit_amplitudes(T[-q:], z[jm, -q:], H[jm, -q:], tone, self.f_c, n_smooth, self.cfg).shows
+            recent = fit_amplitudes(T[-q:], z[jm, -q:], H[jm, -q:], tone, self.f_c, n_smooth, self.cfg,
+                                    tuple(x[-q:] for x in sums)).shows
             keep = np.asarray(tone.shows) & np.asarray(recent)
             tone = dataclasses.replace(tone, re=tuple(float(v) for v in np.where(keep, tone.re, 0.0)),
                                        im=tuple(float(v) for v in np.where(keep, tone.im, 0.0)),
@@ -550,8 +561,9 @@ class ToneCanceller:
         h = len(T) // 2
         if h < 8:
             return tone
-        c1 = fit_amplitudes(T[:h], z[:h], H[:h], tone, self.f_c, n_smooth, self.cfg)
-        c2 = fit_amplitudes(T[h:], z[h:], H[h:], tone, self.f_c, n_smooth, self.cfg)
+        sums = tone_sums(T, tone, self.f_c)
+        c1 = fit_amplitudes(T[:h], z[:h], H[:h], tone, self.f_c, n_smooth, self.cfg, tuple(x[:h] for x in sums))
+        c2 = fit_amplitudes(T[h:], z[h:], H[h:], tone, self.f_c, n_smooth, self.cfg, tuple(x[h:] for x in sums))
         x = np.sum((np.asarray(c2.re) + 1j * np.asarray(c2.im)) * (np.asarray(c1.re) - 1j * np.asarray(c1.im)))
         if x == 0:
             return tone
