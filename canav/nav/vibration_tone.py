@@ -75,7 +75,9 @@ class ToneConfig:
     memory: float = 5.0           # s, time constant of the fit's weights (newest blocks weigh most)
     fit_chi2: float = 30.0        # a channel's fitted amplitude over its uncertainty (chi-square, 2 dof)
     motion_smooth: float = 1.5    # s, local quadratic of the block means taken as the vehicle's motion
-    recall: float = 6.0           # s of blocks the last tone's frequency is fitted on when no peak is found
+    recall: float = 6.0           # s of blocks the last tone's frequency is fitted on when no peak is found,
+                                  # and the channels that show the tone now are judged on ...
+    recall_cycles: float = 2.5    # ... or the time of this many of the tone's cycles if longer (at most `window`)
     stale: float = 4.5            # s after which a tone not found again is not subtracted
     search: float = 3.0           # s between two searches while no tone is known
     search_every: int = 5         # while a tone is tracked, the full search every this many refits
@@ -89,7 +91,7 @@ class ToneConfig:
 
     def __post_init__(self) -> None:
         require(self, positive=("block", "window", "refit", "f_min", "f_max", "detect_ratio", "memory", "fit_chi2",
-                                "motion_smooth", "recall", "stale", "search", "validate", "keep_gain",
+                                "motion_smooth", "recall", "recall_cycles", "stale", "search", "validate", "keep_gain",
                                 "keep_share", "scrambled", "max_gap", "bandwidth"),
                 at_least_one=("min_channels", "rate_samples", "search_every"))
         if not isinstance(self.enabled, bool):
@@ -511,7 +513,7 @@ class ToneCanceller:
             sums = tone_sums(T, tone, self.f_c)
             tone = fit_amplitudes(T, z[jm], H[jm], tone, self.f_c, n_smooth, self.cfg, sums)
             # found means there now: the channels that show it in the last `recall` s
-            q = max(4, int(round(self.cfg.recall / self.cfg.block)))
+            q = self._recall_blocks(tone.offset)
             recent = fit_amplitudes(T[-q:], z[jm, -q:], H[jm, -q:], tone, self.f_c, n_smooth, self.cfg,
                                     tuple(x[-q:] for x in sums)).shows
             keep = np.asarray(tone.shows) & np.asarray(recent)
@@ -530,7 +532,7 @@ class ToneCanceller:
             mult = max(set(mults), key=mults.count)
             off = float(np.median([f[1] for f in self._found if f[0] == mult]))
             jm = self.cfg.multiples.index(mult)
-            q = max(4, int(round(self.cfg.recall / self.cfg.block)))
+            q = self._recall_blocks(off)
             tone = fit_amplitudes(T[-q:], z[jm, -q:], H[jm, -q:],
                                   Tone(mult * self.f_c + off, float(T[-1][-1]), (0.0,) * CHANNELS,
                                        (0.0,) * CHANNELS, mult, off), self.f_c, n_smooth, self.cfg)
@@ -553,6 +555,15 @@ class ToneCanceller:
         ubq = np.add.reduceat(np.exp(1j * _TWO_PI * tone.f * (np.concatenate(Tq) - tone.t_ref)), st) / nq
         self._ub = deque(ubq.tolist(), maxlen=self._n_check)
         self._judge()
+
+    def _recall_blocks(self, offset: float) -> int:
+        """Blocks of the recent fits: `recall` s, or `recall_cycles` cycles of the
+        tone's offset if longer, at most the window. Over fewer cycles the tone and
+        the fit's complex trend are hard to tell apart: at 0.22 Hz 6 s hold 1.3
+        cycles, and the recent fit dropped channels whose tone stood at 2 deg/s."""
+        c = self.cfg
+        span = max(c.recall, c.recall_cycles / max(abs(offset), 1e-9))
+        return max(4, int(round(min(span, c.window) / c.block)))
 
     def _drift(self, T: list, z: np.ndarray, H: np.ndarray, tone: Tone, n_smooth: int) -> Tone:
         """The tracked tone's frequency corrected by its phase's drift between the

@@ -242,3 +242,47 @@ def test_a_steady_clock_gives_its_rate_after_rate_samples_intervals(rate):
     t = 5.0 + np.arange(n + 1) / rate
     assert _nominal_rate(t[:-1]) is None
     assert _nominal_rate(t) == rate
+
+
+def test_the_recent_fit_spans_enough_of_the_tones_cycles():
+    """The channels that show the tone now are judged over `recall` s or
+    `recall_cycles` of the tone's cycles, whichever is longer, at most the window."""
+    cfg = ToneConfig()
+    tc = ToneCanceller(cfg)
+    blocks = lambda s: int(round(s / cfg.block))
+    assert tc._recall_blocks(1.0) == blocks(cfg.recall)                    # 2.5 cycles in 2.5 s: recall's 6 s
+    assert tc._recall_blocks(-0.2173) == blocks(cfg.recall_cycles / 0.2173)  # 11.5 s
+    assert tc._recall_blocks(0.05) == blocks(cfg.window)
+
+
+def _engine(rng, t):
+    """The rest of a working engine at the IMU: its firing frequency (half the
+    tone's, aliased to 49.9 Hz), the third harmonic (aliased to 49.7 Hz) and
+    broadband white: several deg/s in every sample besides the tone."""
+    return (tone(t, 1.6 * AMP, rng.uniform(0, 2 * math.pi, 6), F_TONE / 2)
+            + tone(t, 0.6 * AMP, rng.uniform(0, 2 * math.pi, 6), 1.5 * F_TONE)
+            + np.array([1.5 * DEG] * 3 + [0.15] * 3) * rng.standard_normal((len(t), 6)))
+
+
+def test_a_slow_alias_under_a_working_engines_noise_stays_subtracted():
+    """At 0.22 Hz a 6 s recent fit holds 1.3 of the tone's cycles, too few to
+    tell it from the fit's trend under a working engine's noise: it dropped
+    channels that carry the tone (with the old rule, recall_cycles ~ 0, the
+    least subtracted channel is subtracted 93 % of the time on these seeds,
+    in the mean)."""
+    shares, left, power = [], 0.0, 0.0
+    for seed in range(3, 9):
+        rng = np.random.default_rng(seed)
+        t = clock(rng, 12000)                          # 120 s
+        tn = tone(t, AMP, rng.uniform(0, 2 * math.pi, 6))
+        clean = motion(t) + _engine(rng, t)
+        out, active, tc = run(t, clean + tn)
+        late = t > t[0] + 35.0
+        shares.append(active[late].mean(axis=0).min())
+        lb_in, lb_left = low_band(t, tn), low_band(t, out - clean)
+        m = np.arange(len(lb_in)) * 0.1 + t[0] > t[0] + 35.0
+        left = left + np.sum(lb_left[m] ** 2, axis=0)
+        power = power + np.sum(lb_in[m] ** 2, axis=0)
+    assert np.mean(shares) > 0.96, shares
+    ratio = np.sqrt(left / power)
+    assert np.all(ratio < 0.25), ratio
