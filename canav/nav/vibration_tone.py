@@ -28,7 +28,10 @@ and heading. Derivation, tests and figures: docs/derivations/noise-latency-mount
   bins; with none, the recent finds' offset fitted on the last `recall` s.
 - Fit. The tone's share of the processed z_b is linear in C (the same
   operations applied to the model): weighted least squares per channel
-  (`memory` s), a channel kept when C is `fit_chi2` above its uncertainty.
+  (`memory` s), a channel kept when C is `fit_chi2` above its uncertainty,
+  over the window and over its last `recall` s or `recall_cycles` cycles; a
+  channel that showed the tracked tone within `hold_missed` s and misses it
+  in one fit keeps its amplitude, carried on in phase.
 - Subtract while it pays. Each channel's model is subtracted from its samples
   while, over the last `validate` s of block means (S taken out of both), the
   raw follows the model (regression >= `keep_gain`) and the subtraction removes
@@ -79,6 +82,7 @@ class ToneConfig:
                                   # and the channels that show the tone now are judged on ...
     recall_cycles: float = 2.5    # ... or the time of this many of the tone's cycles if longer (at most `window`)
     stale: float = 4.5            # s after which a tone not found again is not subtracted
+    hold_missed: float = 4.5      # s a channel that missed the tracked tone in a fit keeps its last amplitude
     search: float = 3.0           # s between two searches while no tone is known
     search_every: int = 5         # while a tone is tracked, the full search every this many refits
     validate: float = 3.0         # s over which the subtraction must pay
@@ -91,7 +95,7 @@ class ToneConfig:
 
     def __post_init__(self) -> None:
         require(self, positive=("block", "window", "refit", "f_min", "f_max", "detect_ratio", "memory", "fit_chi2",
-                                "motion_smooth", "recall", "recall_cycles", "stale", "search", "validate", "keep_gain",
+                                "motion_smooth", "recall", "recall_cycles", "stale", "hold_missed", "search", "validate", "keep_gain",
                                 "keep_share", "scrambled", "max_gap", "bandwidth"),
                 at_least_one=("min_channels", "rate_samples", "search_every"))
         if not isinstance(self.enabled, bool):
@@ -366,6 +370,7 @@ class ToneCanceller:
         self._ub: deque = deque(maxlen=self._n_check)   # the tone's unit phasor's block means (validation)
         self._n_fits = 0
         self._t_found = -math.inf  # block time of the last tone fitted
+        self._t_shown = np.full(CHANNELS, -math.inf)   # ... per channel, of the last fit that showed it
         self._k = None            # index of the block being gathered
         self._bt: list = []       # its usable samples' times ...
         self._by: list = []       # ... and values
@@ -517,8 +522,18 @@ class ToneCanceller:
             recent = fit_amplitudes(T[-q:], z[jm, -q:], H[jm, -q:], tone, self.f_c, n_smooth, self.cfg,
                                     tuple(x[-q:] for x in sums)).shows
             keep = np.asarray(tone.shows) & np.asarray(recent)
-            tone = dataclasses.replace(tone, re=tuple(float(v) for v in np.where(keep, tone.re, 0.0)),
-                                       im=tuple(float(v) for v in np.where(keep, tone.im, 0.0)),
+            re, im = np.where(keep, tone.re, 0.0), np.where(keep, tone.im, 0.0)
+            if tracked and self.tone.multiple == tone.multiple:
+                # a channel that showed the tracked tone within hold_missed s but
+                # misses it in this fit (a little under fit_chi2 by chance) keeps the
+                # amplitude it had, carried on in phase; it does not count as showing,
+                # and _judge subtracts it only while that pays
+                prev = np.asarray(self.tone.re) + 1j * np.asarray(self.tone.im)
+                carried = prev * np.exp(1j * _TWO_PI * self.tone.f * (tone.t_ref - self.tone.t_ref))
+                hold = ~keep & (prev != 0.0) & (float(t[-1]) - self._t_shown <= self.cfg.hold_missed)
+                re, im = np.where(hold, carried.real, re), np.where(hold, carried.imag, im)
+            self._t_shown = np.where(keep, float(t[-1]), self._t_shown)
+            tone = dataclasses.replace(tone, re=tuple(float(v) for v in re), im=tuple(float(v) for v in im),
                                        shows=tuple(bool(v) for v in keep))
             if sum(tone.shows) < self.cfg.min_channels:
                 tone = None

@@ -286,3 +286,29 @@ def test_a_slow_alias_under_a_working_engines_noise_stays_subtracted():
     assert np.mean(shares) > 0.96, shares
     ratio = np.sqrt(left / power)
     assert np.all(ratio < 0.25), ratio
+
+
+def test_a_channel_that_misses_the_tone_in_one_fit_keeps_its_amplitude():
+    """A weak channel (the accelerometers at half the amplitude of AMP under a
+    working engine's noise, alias 0.51 Hz) shows the tone a little above or
+    below fit_chi2 from fit to fit. For hold_missed s after it last showed the
+    tracked tone it keeps its amplitude, carried on in phase. Without the hold
+    (hold_missed ~ 0) the least subtracted channel is subtracted 51 % of the
+    time in the mean over these seeds, and the accelerometers' low band keeps
+    0.45 / 0.72 (y / z) of the tone's."""
+    amp = AMP * np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
+    shares, left, power = [], 0.0, 0.0
+    for seed in range(3, 9):
+        rng = np.random.default_rng(seed)
+        t = clock(rng, 12000)
+        tn = tone(t, amp, rng.uniform(0, 2 * math.pi, 6), 100.51)
+        clean = motion(t) + _engine(rng, t)
+        out, active, tc = run(t, clean + tn)
+        shares.append(active[t > t[0] + 35.0].mean(axis=0).min())
+        lb_in, lb_left = low_band(t, tn), low_band(t, out - clean)
+        m = np.arange(len(lb_in)) * 0.1 + t[0] > t[0] + 35.0
+        left = left + np.sum(lb_left[m] ** 2, axis=0)
+        power = power + np.sum(lb_in[m] ** 2, axis=0)
+    assert np.mean(shares) > 0.65, shares
+    ratio = np.sqrt(left / power)
+    assert ratio[4] < 0.38 and ratio[5] < 0.64, ratio
