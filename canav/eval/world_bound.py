@@ -50,6 +50,7 @@ import numpy as np
 DEG = math.pi / 180.0
 ROAD_SPEED = 13.0         # m/s, the middle of the road profile's cruise speeds (10-16)
 TRACTOR_SPEED = 2.75      # m/s, the middle of the field's pass speeds (2-3.5)
+PASS_SPEEDS = (3.0, 2.5, 3.5, 2.0)   # m/s, the tractor scenario's four passes (trajectory.DEFAULT_PASS_SPEEDS cycled)
 GAP = 15.0
 
 
@@ -68,10 +69,14 @@ def density_of(x: np.ndarray, fs: float, band=(0.02, 1.0), nperseg: int = 8192) 
     return np.sqrt(np.mean(S[sel], axis=0) / 2.0)
 
 
-def vibration_record(vib_cfg, rate: float, speed: float, seconds: float, seed: int = 0) -> np.ndarray:
-    """(n, 6) vibration at the sensor output at constant speed (engine load settled)."""
+def vibration_record(vib_cfg, rate: float, speed: float, seconds: float, seed: int = 0,
+                     tone_free: bool = False) -> np.ndarray:
+    """(n, 6) vibration at the sensor output at constant speed (engine load settled);
+    `tone_free`: the engine's harmonics left out, the broadband part as it is."""
     from canav.sim.vibration import VibrationModel
     vm = VibrationModel(vib_cfg, np.random.default_rng(seed))
+    if tone_free:
+        vm.tone_amp = np.zeros_like(vm.tone_amp)
     settle = 5.0 * vib_cfg.load_tau
     t = np.arange(int((seconds + settle) * rate)) / rate
     tt = np.array([0.0, t[-1] + 1.0])
@@ -100,12 +105,15 @@ class WorldNoise:
         return np.sqrt(self.accel_white ** 2 + self.accel_vibration ** 2)
 
 
-def world_noise(seed: int, profile: str, speed: float, rate: float = 100.0, seconds: float = 600.0) -> WorldNoise:
-    """The low-frequency noise of the world of `seed` (canav.sim.world) at `speed`."""
+def world_noise(seed: int, profile: str, speed: float, rate: float = 100.0, seconds: float = 600.0,
+                tone_free: bool = False) -> WorldNoise:
+    """The low-frequency noise of the world of `seed` (canav.sim.world) at `speed`;
+    `tone_free`: without the engine's harmonics (what is left for an observer that
+    knows every harmonic and subtracts it, as a tone canceller at its best does)."""
     from canav.sim.sensors import ImuConfig
     from canav.sim.world import draw_world, imu_config
     ic = imu_config(ImuConfig(), draw_world(seed, profile))
-    y = vibration_record(ic.vibration, rate, speed, seconds, seed)
+    y = vibration_record(ic.vibration, rate, speed, seconds, seed, tone_free)
     d = density_of(y, rate)
     return WorldNoise(seed, speed, ic.gyro_noise_density, ic.accel_noise_density, d[:3], d[3:])
 
@@ -155,28 +163,52 @@ def burst_bound(seed: int, speed: float = TRACTOR_SPEED, length: float = 2.0) ->
     return {"noise": wn, "along": a, "cross": c, "median": median_norm(a, c), "gnss_rate": w.gnss_rate}
 
 
-def tractor_bound(seed: int, speed: float = TRACTOR_SPEED) -> dict:
+def tractor_bound(seed: int, speed: float = TRACTOR_SPEED, tone_free: bool = False) -> dict:
     from canav.eval.outage_bound import outage_bound
     from canav.sim.sensors import GnssConfig, ImuConfig
     from canav.sim.world import draw_world
     w = draw_world(seed, "field")
-    wn = world_noise(seed, "field", speed)
+    wn = world_noise(seed, "field", speed, tone_free=tone_free)
     gnss = dataclasses.replace(GnssConfig(), rate=w.gnss_rate, white_std=w.gnss_white_std)
     yaw = dataclasses.replace(ImuConfig(), gyro_noise_density=float(wn.gyro[2]))
     b = outage_bound((1.0,), speed, None, 600.0, 0.001, yaw, gnss)
     return {"noise": wn, "heading": b.heading_start, "gnss_rate": w.gnss_rate}
 
 
+def pooled_heading_bound(seeds, speeds=PASS_SPEEDS) -> tuple[dict, float]:
+    """The tractor's heading std over seeds as the evaluation pools it, for the
+    ideal observer on the straights: per seed the steady-state heading sigma at
+    each pass speed (tractor_bound, the harmonics left out: `tone_free`), its
+    variance weighted by the time the pass takes (equal lengths: 1 / speed); the
+    pooled value is the root of the seeds' mean variance. Returns ({seed: sigma},
+    pooled) [rad]."""
+    per = {}
+    for s in seeds:
+        w = [1.0 / v for v in speeds]
+        var = [tractor_bound(s, v, tone_free=True)["heading"] ** 2 for v in speeds]
+        per[s] = math.sqrt(sum(a * b for a, b in zip(w, var)) / sum(w))
+    return per, math.sqrt(sum(x * x for x in per.values()) / len(per))
+
+
 def main(argv=None) -> int:
     from canav.eval.evaluate import parse_seeds
     ap = argparse.ArgumentParser(prog="python -m canav.eval.world_bound", description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-3")
+    ap.add_argument("--pooled-heading", action="store_true",
+                    help="only the tractor's heading std pooled over the seeds (pooled_heading_bound)")
     a = ap.parse_args(argv)
     try:
         seeds = parse_seeds(a.seeds)
     except ValueError as exc:
         print(f"world_bound: {exc}", file=sys.stderr)
         return 2
+    if a.pooled_heading:
+        per, pooled = pooled_heading_bound(seeds)
+        print("tractor heading std of the ideal observer on the straights, the engine's harmonics left out,")
+        print(f"pass speeds {PASS_SPEEDS} m/s weighted by their time:")
+        print("  per seed: " + " ".join(f"{s}:{v / DEG:.3f}" for s, v in per.items()) + " deg")
+        print(f"  pooled over the seeds: {pooled / DEG:.3f} deg   (target <= 0.15 deg)")
+        return 0
     print("lower bounds of the ideal observer (constant errors known, NHC exact, GNSS white part only)")
     print("with the world's low-frequency IMU noise (white + aliased vibration at working load)\n")
     for s in seeds:

@@ -72,3 +72,18 @@ def test_burst_bound_lies_between_the_accelerometer_walk_and_the_road_gap():
     assert b["along"] >= n_along * 2.0 ** 1.5 / math.sqrt(3.0)
     longer = wb.burst_bound(1, length=15.0)
     assert longer["along"] > b["along"] and longer["cross"] > b["cross"]
+
+
+def test_tone_free_record_keeps_the_broadband_and_drops_the_harmonic():
+    """A working engine at 50.1 Hz puts its second harmonic at 0.2 Hz after 100 Hz
+    sampling: in the 0.02-1 Hz band it stands far above the broadband. The
+    tone-free record has the same broadband stream (the same seed) and no
+    harmonics; its band density is the one of the same engine whose second
+    harmonic is 0 (its first and third alias at 49.9 and 49.7 Hz, out of the band)."""
+    kw = dict(gyro_rms=(0.03, 0.02, 0.01), accel_rms=(0.3, 0.2, 0.1), f_work=50.1, work_speed=2.0)
+    full = wb.density_of(wb.vibration_record(VibrationConfig(**kw), 100.0, 3.0, 600.0, seed=5), 100.0)
+    free = wb.density_of(wb.vibration_record(VibrationConfig(**kw), 100.0, 3.0, 600.0, seed=5, tone_free=True), 100.0)
+    no2nd = wb.density_of(wb.vibration_record(VibrationConfig(harmonics=(1.0, 0.0, 0.35), **kw), 100.0, 3.0, 600.0,
+                                              seed=5), 100.0)
+    np.testing.assert_allclose(free, no2nd, rtol=0.03)
+    assert np.all(full > 3.0 * free)
