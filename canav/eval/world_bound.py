@@ -50,7 +50,6 @@ import numpy as np
 DEG = math.pi / 180.0
 ROAD_SPEED = 13.0         # m/s, the middle of the road profile's cruise speeds (10-16)
 TRACTOR_SPEED = 2.75      # m/s, the middle of the field's pass speeds (2-3.5)
-PASS_SPEEDS = (3.0, 2.5, 3.5, 2.0)   # m/s, the tractor scenario's four passes (trajectory.DEFAULT_PASS_SPEEDS cycled)
 GAP = 15.0
 
 
@@ -175,13 +174,22 @@ def tractor_bound(seed: int, speed: float = TRACTOR_SPEED, tone_free: bool = Fal
     return {"noise": wn, "heading": b.heading_start, "gnss_rate": w.gnss_rate}
 
 
-def pooled_heading_bound(seeds, speeds=PASS_SPEEDS) -> tuple[dict, float]:
+def pass_speeds() -> tuple:
+    """The tractor scenario's pass speeds [m/s], one per pass (its pass speeds
+    cycled over its passes, as canav.sim.trajectory drives them)."""
+    from canav.sim.scenario import scenario
+    c = scenario("tractor", seed=1)
+    return tuple(float(c.pass_speeds[i % len(c.pass_speeds)]) for i in range(c.passes))
+
+
+def pooled_heading_bound(seeds, speeds=None) -> tuple[dict, float]:
     """The tractor's heading std over seeds as the evaluation pools it, for the
     ideal observer on the straights: per seed the steady-state heading sigma at
     each pass speed (tractor_bound, the harmonics left out: `tone_free`), its
     variance weighted by the time the pass takes (equal lengths: 1 / speed); the
     pooled value is the root of the seeds' mean variance. Returns ({seed: sigma},
     pooled) [rad]."""
+    speeds = pass_speeds() if speeds is None else speeds
     per = {}
     for s in seeds:
         w = [1.0 / v for v in speeds]
@@ -205,7 +213,7 @@ def main(argv=None) -> int:
     if a.pooled_heading:
         per, pooled = pooled_heading_bound(seeds)
         print("tractor heading std of the ideal observer on the straights, the engine's harmonics left out,")
-        print(f"pass speeds {PASS_SPEEDS} m/s weighted by their time:")
+        print(f"pass speeds {pass_speeds()} m/s weighted by their time:")
         print("  per seed: " + " ".join(f"{s}:{v / DEG:.3f}" for s, v in per.items()) + " deg")
         print(f"  pooled over the seeds: {pooled / DEG:.3f} deg   (target <= 0.15 deg)")
         return 0

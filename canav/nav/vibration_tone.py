@@ -95,8 +95,8 @@ class ToneConfig:
 
     def __post_init__(self) -> None:
         require(self, positive=("block", "window", "refit", "f_min", "f_max", "detect_ratio", "memory", "fit_chi2",
-                                "motion_smooth", "recall", "recall_cycles", "stale", "hold_missed", "search", "validate", "keep_gain",
-                                "keep_share", "scrambled", "max_gap", "bandwidth"),
+                                "motion_smooth", "recall", "recall_cycles", "stale", "hold_missed", "search",
+                                "validate", "keep_gain", "keep_share", "scrambled", "max_gap", "bandwidth"),
                 at_least_one=("min_channels", "rate_samples", "search_every"))
         if not isinstance(self.enabled, bool):
             raise ValueError(f"enabled: expected true or false, got {self.enabled!r}")
@@ -523,11 +523,13 @@ class ToneCanceller:
                                     tuple(x[-q:] for x in sums)).shows
             keep = np.asarray(tone.shows) & np.asarray(recent)
             re, im = np.where(keep, tone.re, 0.0), np.where(keep, tone.im, 0.0)
-            if tracked and self.tone.multiple == tone.multiple:
+            if tracked and self.tone.multiple == tone.multiple \
+                    and abs(tone.offset - self.tone.offset) < 1.0 / self.cfg.window:
                 # a channel that showed the tracked tone within hold_missed s but
                 # misses it in this fit (a little under fit_chi2 by chance) keeps the
                 # amplitude it had, carried on in phase; it does not count as showing,
-                # and _judge subtracts it only while that pays
+                # and _judge subtracts it only while that pays. Only for the same tone
+                # (its frequency within a resolution cell of the one tracked)
                 prev = np.asarray(self.tone.re) + 1j * np.asarray(self.tone.im)
                 carried = prev * np.exp(1j * _TWO_PI * self.tone.f * (tone.t_ref - self.tone.t_ref))
                 hold = ~keep & (prev != 0.0) & (float(t[-1]) - self._t_shown <= self.cfg.hold_missed)
