@@ -264,28 +264,37 @@ def _engine(rng, t):
             + np.array([1.5 * DEG] * 3 + [0.15] * 3) * rng.standard_normal((len(t), 6)))
 
 
-def test_a_slow_alias_under_a_working_engines_noise_stays_subtracted():
-    """At 0.22 Hz a 6 s recent fit holds 1.3 of the tone's cycles, too few to
-    tell it from the fit's trend under a working engine's noise: it dropped
-    channels that carry the tone (with the old rule, recall_cycles ~ 0, the
-    least subtracted channel is subtracted 93 % of the time on these seeds,
-    in the mean)."""
+def _under_engine(amp, f, seeds=range(3, 9)):
+    """The tone amp_i cos(2 pi f t + phase_i) over 120 s under a working engine's
+    noise (_engine) and the vehicle's motion, per seed: after 35 s, the mean over
+    the seeds of the least subtracted channel's share of the time, and per channel
+    the root of the low band left of the tone over its low band, pooled."""
     shares, left, power = [], 0.0, 0.0
-    for seed in range(3, 9):
+    for seed in seeds:
         rng = np.random.default_rng(seed)
-        t = clock(rng, 12000)                          # 120 s
-        tn = tone(t, AMP, rng.uniform(0, 2 * math.pi, 6))
+        t = clock(rng, 12000)
+        tn = tone(t, amp, rng.uniform(0, 2 * math.pi, 6), f)
         clean = motion(t) + _engine(rng, t)
-        out, active, tc = run(t, clean + tn)
-        late = t > t[0] + 35.0
-        shares.append(active[late].mean(axis=0).min())
+        out, active, _ = run(t, clean + tn)
+        shares.append(active[t > t[0] + 35.0].mean(axis=0).min())
         lb_in, lb_left = low_band(t, tn), low_band(t, out - clean)
         m = np.arange(len(lb_in)) * 0.1 + t[0] > t[0] + 35.0
         left = left + np.sum(lb_left[m] ** 2, axis=0)
         power = power + np.sum(lb_in[m] ** 2, axis=0)
-    assert np.mean(shares) > 0.96, shares
-    ratio = np.sqrt(left / power)
-    assert np.all(ratio < 0.25), ratio
+    return float(np.mean(shares)), np.sqrt(left / power)
+
+
+def test_a_slow_alias_under_a_working_engines_noise_stays_subtracted():
+    """At 0.22 Hz a 6 s recent fit holds 1.3 of the tone's cycles, too few to
+    tell it from the fit's trend under a working engine's noise, and it dropped
+    channels that carry the tone; the weak ones (the accelerometers at half the
+    amplitude of AMP) kept dropping with the missed-fit hold as well. With the
+    old rule (recall_cycles ~ 0) the least subtracted channel is subtracted 49 %
+    of the time in the mean over these seeds, and accelerometer z keeps 0.75 of
+    the tone's low band."""
+    share, ratio = _under_engine(AMP * np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5]), F_TONE)
+    assert share > 0.65, share
+    assert np.all(ratio[:3] < 0.25) and ratio[5] < 0.65, ratio
 
 
 def test_a_channel_that_misses_the_tone_in_one_fit_keeps_its_amplitude():
@@ -296,19 +305,6 @@ def test_a_channel_that_misses_the_tone_in_one_fit_keeps_its_amplitude():
     (hold_missed ~ 0) the least subtracted channel is subtracted 51 % of the
     time in the mean over these seeds, and the accelerometers' low band keeps
     0.45 / 0.72 (y / z) of the tone's."""
-    amp = AMP * np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
-    shares, left, power = [], 0.0, 0.0
-    for seed in range(3, 9):
-        rng = np.random.default_rng(seed)
-        t = clock(rng, 12000)
-        tn = tone(t, amp, rng.uniform(0, 2 * math.pi, 6), 100.51)
-        clean = motion(t) + _engine(rng, t)
-        out, active, tc = run(t, clean + tn)
-        shares.append(active[t > t[0] + 35.0].mean(axis=0).min())
-        lb_in, lb_left = low_band(t, tn), low_band(t, out - clean)
-        m = np.arange(len(lb_in)) * 0.1 + t[0] > t[0] + 35.0
-        left = left + np.sum(lb_left[m] ** 2, axis=0)
-        power = power + np.sum(lb_in[m] ** 2, axis=0)
-    assert np.mean(shares) > 0.65, shares
-    ratio = np.sqrt(left / power)
+    share, ratio = _under_engine(AMP * np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5]), 100.51)
+    assert share > 0.65, share
     assert ratio[4] < 0.38 and ratio[5] < 0.64, ratio
