@@ -104,6 +104,8 @@ class InsAiding:
         self.att_holdoff_until = -math.inf
         self.hold_until = -math.inf     # sensor states held until then (after a reacquisition)
         self._held = self._held_after_reacquire()
+        self.tone_hold_until = -math.inf   # the accelerometer bias held until then (a loose tone)
+        self._accel_bias = list(range(layout.accel_bias.start, layout.accel_bias.stop))
         self.att_next_t = -math.inf
         self.nhc_next_t = -math.inf
         self.speed_next_t = -math.inf
@@ -133,6 +135,7 @@ class InsAiding:
         self.course.shift_time(dt)
         self.att_holdoff_until += dt
         self.hold_until += dt
+        self.tone_hold_until += dt
         self.t_zupt += dt
         self.t_rejected += dt
         self.att_next_t += dt
@@ -293,16 +296,27 @@ class InsAiding:
     def _consider(self, t: float):
         """States an update at t must not estimate now: every state but attitude,
         velocity and position for reacquire_hold after a reacquisition; else the
+        accelerometer bias while a vibration tone is loose (tone_loose) and the
         latency outside turns (docs)."""
         L, c = self.layout, self.cfg
         if t < self.hold_until:
             return self._held or None
+        held = self._accel_bias if t < self.tone_hold_until else None
         if L.latency is None or c.latency_turn_rate <= 0.0:
-            return None
+            return held
         i = L.comp("latency", X)
-        if self.kf.P[i, i] <= c.latency_free_std ** 2:
-            return None
-        return None if abs(self.turn_rate(t)) >= c.latency_turn_rate else [i]
+        if self.kf.P[i, i] <= c.latency_free_std ** 2 or abs(self.turn_rate(t)) >= c.latency_turn_rate:
+            return held
+        return [i] if held is None else held + [i]
+
+    def tone_loose(self, t: float, loose: bool) -> None:
+        """The canceller's tone is loose (shown, not subtracted) from t on, or no
+        longer: the accelerometer bias is held meanwhile and for tone_hold_after s
+        after (NavConfig.tone_hold)."""
+        if loose:
+            self.tone_hold_until = math.inf
+        elif self.tone_hold_until == math.inf:
+            self.tone_hold_until = t + self.cfg.tone_hold_after
 
     def turn_rate(self, t: float) -> float:
         """How fast the vehicle's velocity turns over the latency_turn_window before t

@@ -298,6 +298,13 @@ class NavConfig:
     # estimate only attitude, velocity and position; the sensor, GNSS-bias, latency and
     # mount states are held (docs/derivations/innovation-monitor.md, "Reacquisition")
     reacquire_hold: float = 2.0
+    # while a vibration tone the canceller has shown is not subtracted (its loose
+    # power, canav.nav.vibration_tone) and for tone_hold_after s after, the updates
+    # hold the accelerometer bias (a consider state): the attitude the tone swings is
+    # read as lateral bias otherwise, and on a straight nothing takes that out again
+    # (docs/derivations/noise-latency-mount.md, "A loose tone is no bias")
+    tone_hold: bool = True
+    tone_hold_after: float = 10.0
     # consecutive rejected fixes (INS filter): a consistent offset opens the
     # navigation covariance (issue 10 item 3, docs/derivations/innovation-monitor.md);
     # shift_accept_* above remain the rule of the 12-state filter's own gate
@@ -333,7 +340,7 @@ class NavConfig:
             raise ValueError("nhc_slip_gain and nhc_slip_tau must be >= 0")
         require(self, positive=("gate_position", "gate_position_in_run", "latency_turn_window",
                                 "coast_adapt_after", "coast_adapt_learn", "pull_away_accel"),
-                non_negative=("reacquire_hold", "pull_away_window"))
+                non_negative=("reacquire_hold", "pull_away_window", "tone_hold_after"))
         if self.coast_adapt_max_scale < 1.0:
             raise ValueError(f"coast_adapt_max_scale: expected >= 1, got {self.coast_adapt_max_scale!r}")
         if not self.coast_fade_max >= 1.0:
