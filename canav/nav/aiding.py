@@ -41,6 +41,12 @@ _NF_FILTER_RESET = int(NavFlag.FILTER_RESET)
 _NF_GNSS_OUTLIER = int(NavFlag.GNSS_OUTLIER)
 
 
+# The tone channels whose swing reads as each accelerometer axis's bias: the tilt
+# about the other horizontal axis (g times the swung pitch / roll) and the axis itself.
+# Channels: gyro x, y, z, accelerometer x, y, z (canav.nav.vibration_tone).
+_TONE_READS_AS_BIAS = ((1, 3), (0, 4), (5,))
+
+
 class InsAiding:
     """Measurement updates and feedback of the INS filter.
 
@@ -104,8 +110,9 @@ class InsAiding:
         self.att_holdoff_until = -math.inf
         self.hold_until = -math.inf     # sensor states held until then (after a reacquisition)
         self._held = self._held_after_reacquire()
-        self.tone_hold_until = -math.inf   # the accelerometer bias held until then (a loose tone)
-        self._accel_bias = list(range(layout.accel_bias.start, layout.accel_bias.stop))
+        # per accelerometer axis: its bias held until then (a loose tone, tone_loose)
+        self.tone_hold_until = [-math.inf, -math.inf, -math.inf]
+        self._accel_bias = [layout.comp("accel_bias", k) for k in (X, Y, Z)]
         self.att_next_t = -math.inf
         self.nhc_next_t = -math.inf
         self.speed_next_t = -math.inf
@@ -135,7 +142,7 @@ class InsAiding:
         self.course.shift_time(dt)
         self.att_holdoff_until += dt
         self.hold_until += dt
-        self.tone_hold_until += dt
+        self.tone_hold_until = [u + dt for u in self.tone_hold_until]
         self.t_zupt += dt
         self.t_rejected += dt
         self.att_next_t += dt
@@ -296,12 +303,12 @@ class InsAiding:
     def _consider(self, t: float):
         """States an update at t must not estimate now: every state but attitude,
         velocity and position for reacquire_hold after a reacquisition; else the
-        accelerometer bias while a vibration tone is loose (tone_loose) and the
-        latency outside turns (docs)."""
+        accelerometer bias of the axes a loose vibration tone reads as (tone_loose)
+        and the latency outside turns (docs)."""
         L, c = self.layout, self.cfg
         if t < self.hold_until:
             return self._held or None
-        held = self._accel_bias if t < self.tone_hold_until else None
+        held = [i for i, u in zip(self._accel_bias, self.tone_hold_until) if t < u] or None
         if L.latency is None or c.latency_turn_rate <= 0.0:
             return held
         i = L.comp("latency", X)
@@ -309,14 +316,17 @@ class InsAiding:
             return held
         return [i] if held is None else held + [i]
 
-    def tone_loose(self, t: float, loose: bool) -> None:
-        """The canceller's tone is loose (shown, not subtracted) from t on, or no
-        longer: the accelerometer bias is held meanwhile and for tone_hold_after s
-        after (NavConfig.tone_hold)."""
-        if loose:
-            self.tone_hold_until = math.inf
-        elif self.tone_hold_until == math.inf:
-            self.tone_hold_until = t + self.cfg.tone_hold_after
+    def tone_loose(self, t: float, channels) -> None:
+        """The canceller's channels on which its tone is loose (shown, not
+        subtracted) from t on (6 flags: gyro x y z, accelerometer x y z): an
+        accelerometer axis's bias is held while a channel that reads as that bias
+        is loose, and for tone_hold_after s after (NavConfig.tone_hold)."""
+        after = self.cfg.tone_hold_after
+        for k, chans in enumerate(_TONE_READS_AS_BIAS):
+            if any(channels[i] for i in chans):
+                self.tone_hold_until[k] = math.inf
+            elif self.tone_hold_until[k] == math.inf:
+                self.tone_hold_until[k] = t + after
 
     def turn_rate(self, t: float) -> float:
         """How fast the vehicle's velocity turns over the latency_turn_window before t

@@ -298,10 +298,11 @@ class NavConfig:
     # estimate only attitude, velocity and position; the sensor, GNSS-bias, latency and
     # mount states are held (docs/derivations/innovation-monitor.md, "Reacquisition")
     reacquire_hold: float = 2.0
-    # while a vibration tone the canceller has shown is not subtracted (its loose
-    # power, canav.nav.vibration_tone) and for tone_hold_after s after, the updates
-    # hold the accelerometer bias (a consider state): the attitude the tone swings is
-    # read as lateral bias otherwise, and on a straight nothing takes that out again
+    # while a vibration tone the canceller has shown is not subtracted on a channel
+    # (canav.nav.vibration_tone, loose_channels) and for tone_hold_after s after, the
+    # updates hold the bias of the accelerometer axis that channel reads as (a consider
+    # state; gyro x and accelerometer y: the lateral axis): the attitude the tone swings
+    # is read as bias otherwise, and on a straight nothing takes that out again
     # (docs/derivations/noise-latency-mount.md, "A loose tone is no bias")
     tone_hold: bool = True
     tone_hold_after: float = 10.0

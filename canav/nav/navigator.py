@@ -268,7 +268,7 @@ class Navigator(NavDiagnostics):
             self.noise.set_tone(self.kf if self.ins is not None else None, self._tone_loose,
                                 c.vibration_tone.bandwidth)
             if c.tone_hold:
-                self.aiding.tone_loose(t, self._tone_loose[0] > 0.0 or self._tone_loose[1] > 0.0)
+                self.aiding.tone_loose(t, self.front.tone.loose_channels)
         if chk.usable and not (chk.imu_flags & _IF_DEGRADED):
             self.noise.add(t, dt, chk.gyro, chk.accel)
 

@@ -356,6 +356,7 @@ class ToneCanceller:
         self._powers: deque = deque(maxlen=15)  # the recent fits' power per channel, |C|^2 / 2
         self.power = np.zeros(CHANNELS)          # ... their median
         self.loose = (0.0, 0.0)
+        self.loose_channels = (False,) * CHANNELS   # per channel: the tone shown and not subtracted
         self.restart()
 
     def restart(self) -> None:
@@ -386,6 +387,7 @@ class ToneCanceller:
         on = self.active
         g = max((self.power[i] for i in range(3) if not on[i]), default=0.0)
         a = max((self.power[i] for i in range(3, 6) if not on[i]), default=0.0)
+        self.loose_channels = tuple(bool(not on[i] and self.power[i] > 0.0) for i in range(CHANNELS))
         self.loose = (float(g), float(a))
 
     @property
