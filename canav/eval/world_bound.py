@@ -190,9 +190,9 @@ def pooled_heading_bound(seeds, speeds=None) -> tuple[dict, float]:
     pooled value is the root of the seeds' mean variance. Returns ({seed: sigma},
     pooled) [rad]."""
     speeds = pass_speeds() if speeds is None else speeds
+    w = [1.0 / v for v in speeds]
     per = {}
     for s in seeds:
-        w = [1.0 / v for v in speeds]
         var = [tractor_bound(s, v, tone_free=True)["heading"] ** 2 for v in speeds]
         per[s] = math.sqrt(sum(a * b for a, b in zip(w, var)) / sum(w))
     return per, math.sqrt(sum(x * x for x in per.values()) / len(per))

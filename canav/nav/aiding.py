@@ -35,16 +35,17 @@ from canav.nav.lever_arm import antenna_velocity_in_turn
 from canav.nav.solution import NavFlag
 from canav.nav.state import D, E, N, NAV_FIRST, NAV_LAST, X, Y, Z
 from canav.nav.strapdown import SNAP_H, SNAP_LAT, SNAP_LON, SNAP_Q, SNAP_VEL
+from canav.nav.vibration_tone import ACCEL
 from canav.samples import FixMethod, GnssFix, SpeedSample
 
 _NF_FILTER_RESET = int(NavFlag.FILTER_RESET)
 _NF_GNSS_OUTLIER = int(NavFlag.GNSS_OUTLIER)
 
 
-# The tone channels whose swing reads as each accelerometer axis's bias: the tilt
-# about the other horizontal axis (g times the swung pitch / roll) and the axis itself.
-# Channels: gyro x, y, z, accelerometer x, y, z (canav.nav.vibration_tone).
-_TONE_READS_AS_BIAS = ((1, 3), (0, 4), (5,))
+# The tone channels (canav.nav.vibration_tone) whose swing reads as each accelerometer
+# axis's bias (x, y, z): the gyro of the tilt about the other horizontal axis (g times
+# the swung pitch / roll) and the accelerometer axis itself; a swung heading is none.
+_TONE_READS_AS_BIAS = ((Y, ACCEL + X), (X, ACCEL + Y), (ACCEL + Z,))
 
 
 class InsAiding:

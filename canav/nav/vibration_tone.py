@@ -58,6 +58,7 @@ import numpy as np
 from canav.nav.validate import require
 
 CHANNELS = 6     # gyro x, y, z [rad/s], accelerometer x, y, z [m/s^2]
+ACCEL = 3        # the channel of accelerometer x: gyro axis k is channel k, accelerometer axis k ACCEL + k
 _TWO_PI = 2.0 * math.pi
 
 
@@ -384,10 +385,10 @@ class ToneCanceller:
         on the channels it is not subtracted from now (0 before any tone was
         found): what the filter's process noise has to carry while the harmonic
         is loose (its alias anywhere, through 0 Hz as the load changes)."""
-        on = self.active
-        g = max((self.power[i] for i in range(3) if not on[i]), default=0.0)
-        a = max((self.power[i] for i in range(3, 6) if not on[i]), default=0.0)
-        self.loose_channels = tuple(bool(not on[i] and self.power[i] > 0.0) for i in range(CHANNELS))
+        loose = tuple(bool(not self.active[i] and self.power[i] > 0.0) for i in range(CHANNELS))
+        g = max((self.power[i] for i in range(ACCEL) if loose[i]), default=0.0)
+        a = max((self.power[i] for i in range(ACCEL, CHANNELS) if loose[i]), default=0.0)
+        self.loose_channels = loose
         self.loose = (float(g), float(a))
 
     @property

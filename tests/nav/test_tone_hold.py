@@ -85,14 +85,13 @@ def test_accelerometer_bias_is_held_while_the_tone_is_loose():
     assert max(held_moves) < 5e-4
     # between the runs the rule lets go, and the estimate moves again, by more
     # than anything it did while held
-    ends = [e for _, e in runs] + [math.inf]
     free_moves = []
     for (_, e), (a_next, _) in zip(runs, runs[1:] + [(math.inf, None)]):
         w = (t >= e) & (t < a_next)
         assert np.all(t[w] >= until[w] - 0.02)
         if w.sum() > 10:
             free_moves.append(np.max(np.abs(b[w, Y] - b[w, Y][0])))
-    assert ends and free_moves and max(free_moves) > 2.0 * max(held_moves)
+    assert free_moves and max(free_moves) > 2.0 * max(held_moves)
 
 
 def test_without_the_hold_the_loose_tone_moves_the_bias():
